@@ -1,0 +1,101 @@
+"""Base (identifiable) parameters by numerical QR with column pivoting (Gautier 1991).
+
+The stacked regressor ``W`` (N n x p) of random, well-spread states is factorised ``W P = Q R``. Its numerical rank
+``r`` is the number of diagonal entries with ``|R_kk| > tol``, with the rank tolerance
+
+    ``tol = rank_rtol * |R_11|``,  default ``rank_rtol = 1e-8`` (relative to the largest pivot),
+
+far above round-off (~1e-15 relative) and far below the smallest genuine base pivot (~1e-4 relative for CURA6), so
+the count does not depend on the exact value over several decades. The first ``r`` pivoted columns are the *base
+columns*; the others are linear combinations of them, ``W_d = W_b beta`` with ``beta = R_11^{-1} R_12``. The base
+parameters are ``theta_b = theta[b] + beta theta[d] = K theta`` with the ``r x p`` combination matrix ``K``, and
+``W theta = W_b theta_b`` for every state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from identification.parameters import parameter_names
+from identification.regressor import stack, torque_regressor
+
+DEFAULT_RANK_RTOL = 1e-8
+
+
+@dataclass(frozen=True)
+class BaseParameters:
+    """Result of the QR analysis. ``combination @ theta`` gives the base parameters of a standard vector."""
+
+    base_idx: np.ndarray  # (r,) indices of the base columns in the full parameter vector
+    dependent_idx: np.ndarray  # (p - r,) the others
+    beta: np.ndarray  # (r, p - r): W[:, dependent] = W[:, base] @ beta
+    combination: np.ndarray  # (r, p): theta_b = combination @ theta
+    names: tuple[str, ...]  # full parameter names
+    pivots: np.ndarray  # |R_kk| in pivot order, for the record
+    rank_rtol: float
+
+    @property
+    def rank(self) -> int:
+        return int(self.base_idx.size)
+
+    def base_names(self) -> list[str]:
+        """Human-readable base parameter names, e.g. ``'Izz2 + 0.16 m3 + ...'`` (largest terms first)."""
+        out = []
+        for row in self.combination:
+            terms = [(c, self.names[k]) for k, c in enumerate(row) if abs(c) > 1e-10]
+            terms.sort(key=lambda t: (abs(t[0] - 1.0) > 1e-12, -abs(t[0])))
+            out.append(" + ".join(n if abs(c - 1) < 1e-12 else f"{c:.4g} {n}" for c, n in terms))
+        return out
+
+    def reduce(self, y: np.ndarray) -> np.ndarray:
+        """Base columns of a regressor (..., p) -> (..., r)."""
+        return y[..., self.base_idx]
+
+    def to_base(self, theta: np.ndarray) -> np.ndarray:
+        return self.combination @ theta
+
+
+def base_parameters_of_regressor(w: np.ndarray, names: Sequence[str], rank_rtol: float = DEFAULT_RANK_RTOL
+                                 ) -> BaseParameters:
+    """QR-with-pivoting analysis of a stacked regressor ``w`` (rows x p)."""
+    w = np.asarray(w, dtype=float)
+    if w.ndim != 2:
+        raise ValueError(f"expected a stacked 2-D regressor, got shape {w.shape}")
+    _, r_mat, piv = scipy.linalg.qr(w, mode="economic", pivoting=True)
+    diag = np.abs(np.diag(r_mat))
+    if diag.size == 0 or diag[0] == 0:
+        raise ValueError("regressor is identically zero: no parameter is identifiable")
+    rank = int(np.sum(diag > rank_rtol * diag[0]))
+    b, d = piv[:rank], piv[rank:]
+    beta = scipy.linalg.solve_triangular(r_mat[:rank, :rank], r_mat[:rank, rank:]) if d.size else np.zeros((rank, 0))
+    # order base columns by parameter index for readability (beta rows follow)
+    order = np.argsort(b)
+    b, beta = b[order], beta[order]
+    p = w.shape[1]
+    comb = np.zeros((rank, p))
+    comb[np.arange(rank), b] = 1.0
+    comb[:, d] = beta
+    return BaseParameters(b, d, beta, comb, tuple(names), diag, rank_rtol)
+
+
+def random_states(robot, n_samples: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Uniform random ``q`` within limits, ``qd``/``qdd`` within +-limits: generic states for the QR analysis."""
+    rng = np.random.default_rng(seed)
+    lo = np.maximum(robot.q_min, -np.pi)
+    hi = np.minimum(robot.q_max, np.pi)
+    q = rng.uniform(lo, hi, size=(n_samples, robot.n))
+    qd = rng.uniform(-1, 1, size=(n_samples, robot.n)) * robot.qd_max
+    qdd = rng.uniform(-1, 1, size=(n_samples, robot.n)) * robot.qdd_max
+    return q, qd, qdd
+
+
+def base_parameters(robot, friction: Sequence[str] = (), n_samples: int = 2000, seed: int = 0,
+                    rank_rtol: float = DEFAULT_RANK_RTOL) -> BaseParameters:
+    """Base parameters of ``robot`` (with friction/drive columns ``friction`` if given) from random states."""
+    q, qd, qdd = random_states(robot, n_samples, seed)
+    w = stack(torque_regressor(robot, q, qd, qdd, friction=friction))
+    return base_parameters_of_regressor(w, parameter_names(robot.n, friction), rank_rtol)

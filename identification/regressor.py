@@ -1,0 +1,217 @@
+"""Batched, vectorised regressors of a serial revolute arm (numpy).
+
+Conventions (Pinocchio's): every joint frame ``i`` is the body frame of body ``i``; spatial velocities and
+accelerations are expressed in that frame; wrenches are ``[f; n]`` (force [N] first, moment [Nm] second) at the
+joint frame origin; gravity enters as a base acceleration ``+g`` along base ``z``. Parameters follow
+:mod:`identification.parameters`.
+
+* :func:`body_regressor` ``K_j`` (6x10): wrench of body ``j`` alone, ``f_j = K_j(v_j, a_j) rho_j`` (paper Eq. 9).
+* :func:`observation_matrix` (``6n x 10n``, 36x60 for six joints): the stacked joint wrenches of the paper's Eq. (11),
+  block ``(i, j) = X*_{i<-j} K_j`` for ``j >= i`` and zero below the diagonal (upper block-triangular): the wrench
+  transmitted by joint ``i`` depends on bodies ``i..n`` only.
+* :func:`torque_regressor` (``n x 10n``): block row ``i`` of the observation matrix projected on joint axis ``i``;
+  equal to ``pinocchio.computeJointTorqueRegressor``. Friction/drive columns are appended on request.
+
+Everything is evaluated for ``N`` samples at once with array operations over the sample axis (no Python loop
+over samples), which is what makes it faster per sample than calling Pinocchio once per sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from identification.parameters import N_INERTIAL, check_friction_kinds
+
+DEFAULT_COULOMB_EPS = 0.01  # rad/s; Coulomb friction uses tanh(qd / eps) (smooth sign); eps = 0 gives sign(qd)
+
+
+@dataclass(frozen=True)
+class Chain:
+    """Constant kinematic data of a serial revolute chain: per joint placement ``(R0, p)`` and unit axis."""
+
+    rot: np.ndarray  # (n, 3, 3) placement rotation of joint i in its parent frame
+    pos: np.ndarray  # (n, 3) placement translation [m]
+    axis: np.ndarray  # (n, 3) unit joint axis in the joint frame
+    gravity: np.ndarray  # (3,) gravity vector in the base frame [m/s^2]
+
+    @property
+    def n(self) -> int:
+        return self.rot.shape[0]
+
+
+def chain_of(robot) -> Chain:
+    """:class:`Chain` of a ``RobotModel`` or a ``pinocchio.Model`` (serial, revolute joints only)."""
+    from identification.robot import _check_serial_revolute, joint_axis
+
+    model: pin.Model = getattr(robot, "model", robot)
+    _check_serial_revolute(model, getattr(model, "name", "model"))
+    n = model.njoints - 1
+    rot = np.stack([np.asarray(model.jointPlacements[j].rotation) for j in range(1, n + 1)])
+    pos = np.stack([np.asarray(model.jointPlacements[j].translation) for j in range(1, n + 1)])
+    axis = np.stack([joint_axis(model, j) for j in range(1, n + 1)])
+    return Chain(rot=rot, pos=pos, axis=axis, gravity=np.asarray(model.gravity.linear, dtype=float).copy())
+
+
+def _as_batch(q, qd, qdd, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    out = []
+    for name, x in (("q", q), ("qd", qd), ("qdd", qdd)):
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 1:
+            x = x[None, :]
+        if x.ndim != 2 or x.shape[1] != n:
+            raise ValueError(f"{name} must have shape (N, {n}) or ({n},), got {np.shape(x)}")
+        out.append(x)
+    if not (out[0].shape == out[1].shape == out[2].shape):
+        raise ValueError(f"q, qd, qdd must have equal shapes, got {[o.shape for o in out]}")
+    return out[0], out[1], out[2]
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(N, 3) -> (N, 3, 3) cross-product matrices."""
+    z = np.zeros(v.shape[0])
+    return np.stack(
+        [np.stack([z, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], z, -v[:, 0]], -1),
+         np.stack([-v[:, 1], v[:, 0], z], -1)],
+        axis=1,
+    )
+
+
+def _inertia_map(w: np.ndarray) -> np.ndarray:
+    """(N, 3) -> (N, 3, 6): ``L(w) @ [Ixx, Ixy, Iyy, Ixz, Iyz, Izz] = I w``."""
+    z = np.zeros(w.shape[0])
+    x, y, zz = w[:, 0], w[:, 1], w[:, 2]
+    return np.stack(
+        [np.stack([x, y, z, zz, z, z], -1), np.stack([z, x, y, z, zz, z], -1), np.stack([z, z, z, x, y, zz], -1)],
+        axis=1,
+    )
+
+
+def body_regressor(v: np.ndarray, w: np.ndarray, a: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Body regressor ``K`` (N, 6, 10) from spatial velocity ``(v, w)`` and spatial acceleration ``(a, alpha)``.
+
+    Same as ``pinocchio.bodyRegressor``: ``K @ rho = I (a, alpha) + (v, w) x* I (v, w)``.
+    """
+    n_s = v.shape[0]
+    k = np.zeros((n_s, 6, N_INERTIAL))
+    a_eff = a + np.cross(w, v)  # classical linear acceleration of the frame origin (incl. gravity offset)
+    sw = _skew(w)
+    k[:, 0:3, 0] = a_eff
+    k[:, 0:3, 1:4] = _skew(alpha) + sw @ sw
+    k[:, 3:6, 1:4] = -_skew(a_eff)
+    k[:, 3:6, 4:10] = _inertia_map(alpha) + sw @ _inertia_map(w)
+    return k
+
+
+def _forward(chain: Chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray):
+    """Per-joint rotations (parent <- child) and body regressors for a batch."""
+    n_s = q.shape[0]
+    w = np.zeros((n_s, 3))
+    v = np.zeros((n_s, 3))
+    alpha = np.zeros((n_s, 3))
+    a = np.broadcast_to(-chain.gravity, (n_s, 3)).copy()
+    rots, ks = [], []
+    for i in range(chain.n):
+        s = chain.axis[i]
+        sk = np.array([[0, -s[2], s[1]], [s[2], 0, -s[0]], [-s[1], s[0], 0]])
+        c, sn = np.cos(q[:, i]), np.sin(q[:, i])
+        rq = np.eye(3) + sn[:, None, None] * sk + (1.0 - c)[:, None, None] * (sk @ sk)
+        r = chain.rot[i] @ rq  # (N, 3, 3): child frame orientation in the parent frame
+        p = chain.pos[i]
+        rt = np.swapaxes(r, 1, 2)
+        sqd = qd[:, i, None] * s
+        w_new = np.einsum("nij,nj->ni", rt, w) + sqd
+        v_new = np.einsum("nij,nj->ni", rt, v + np.cross(w, p))
+        alpha_new = np.einsum("nij,nj->ni", rt, alpha) + qdd[:, i, None] * s + np.cross(w_new, sqd)
+        a_new = np.einsum("nij,nj->ni", rt, a + np.cross(alpha, p)) + np.cross(v_new, sqd)
+        w, v, alpha, a = w_new, v_new, alpha_new, a_new
+        rots.append(r)
+        ks.append(body_regressor(v, w, a, alpha))
+    return rots, ks
+
+
+def _wrench_blocks(chain: Chain, q, qd, qdd) -> list[np.ndarray]:
+    """``W[i]`` (N, 6, 10 (n - i)): wrench at joint i of bodies i..n, per body parameter block."""
+    rots, ks = _forward(chain, q, qd, qdd)
+    n = chain.n
+    blocks: list[np.ndarray] = [None] * n  # type: ignore[list-item]
+    blocks[n - 1] = ks[n - 1]
+    for i in range(n - 2, -1, -1):
+        child = blocks[i + 1]
+        r = rots[i + 1]
+        p = chain.pos[i + 1]
+        f = r @ child[:, 0:3, :]
+        m = r @ child[:, 3:6, :] + np.cross(p, f, axisa=0, axisb=1, axisc=1)
+        blocks[i] = np.concatenate([ks[i], np.concatenate([f, m], axis=1)], axis=2)
+    return blocks
+
+
+def observation_matrix(robot, q, qd, qdd) -> np.ndarray:
+    """Stacked joint-wrench observation matrix (N, 6n, 10n) of the paper's Eq. (11): 36x60 for six joints.
+
+    Row block ``i`` is the wrench ``[f; n]`` transmitted by joint ``i``, in joint frame ``i``.
+    """
+    chain = chain_of(robot)
+    q, qd, qdd = _as_batch(q, qd, qdd, chain.n)
+    n = chain.n
+    out = np.zeros((q.shape[0], 6 * n, N_INERTIAL * n))
+    for i, blk in enumerate(_wrench_blocks(chain, q, qd, qdd)):
+        out[:, 6 * i : 6 * i + 6, N_INERTIAL * i :] = blk
+    return out
+
+
+def friction_columns(qd, qdd, kinds: Sequence[str] = ("fv", "fc"), coulomb_eps: float = DEFAULT_COULOMB_EPS
+                     ) -> np.ndarray:
+    """Per-joint friction/drive columns (N, n, n * len(kinds)), block diagonal, order of ``FRICTION_ORDER``.
+
+    ``fv``: qd [rad/s]; ``fc``: tanh(qd / eps) (sign(qd) if eps = 0); ``fo``: 1 (torque offset);
+    ``ia``: qdd [rad/s^2] (reflected rotor inertia).
+    """
+    kinds = check_friction_kinds(kinds)
+    qd = np.atleast_2d(np.asarray(qd, dtype=float))
+    qdd = np.atleast_2d(np.asarray(qdd, dtype=float))
+    n_s, n = qd.shape
+    cols = {
+        "fv": qd,
+        "fc": np.sign(qd) if coulomb_eps == 0 else np.tanh(qd / coulomb_eps),
+        "fo": np.ones_like(qd),
+        "ia": qdd,
+    }
+    out = np.zeros((n_s, n, n * len(kinds)))
+    for j in range(n):
+        for c, kind in enumerate(kinds):
+            out[:, j, j * len(kinds) + c] = cols[kind][:, j]
+    return out
+
+
+def torque_regressor(robot, q, qd, qdd, friction: Sequence[str] = (),
+                     coulomb_eps: float = DEFAULT_COULOMB_EPS) -> np.ndarray:
+    """Joint-torque regressor (N, n, 10n [+ n * len(friction)]): ``Y @ theta = tau`` [Nm].
+
+    Equal to ``pinocchio.computeJointTorqueRegressor`` for the inertial part.
+    """
+    chain = chain_of(robot)
+    q, qd, qdd = _as_batch(q, qd, qdd, chain.n)
+    n = chain.n
+    y = np.zeros((q.shape[0], n, N_INERTIAL * n))
+    for i, blk in enumerate(_wrench_blocks(chain, q, qd, qdd)):
+        y[:, i, N_INERTIAL * i :] = np.einsum("k,nkp->np", chain.axis[i], blk[:, 3:6, :])
+    if friction:
+        y = np.concatenate([y, friction_columns(qd, qdd, friction, coulomb_eps)], axis=2)
+    return y
+
+
+def project_on_axes(robot, obs: np.ndarray) -> np.ndarray:
+    """Project an observation matrix (N, 6n, p) on the joint axes: (N, n, p) torque rows."""
+    chain = chain_of(robot)
+    n = chain.n
+    blocks = obs.reshape(obs.shape[0], n, 6, obs.shape[2])[:, :, 3:6, :]
+    return np.einsum("ik,nikp->nip", chain.axis, blocks)
+
+
+def stack(y: np.ndarray) -> np.ndarray:
+    """(N, n, p) -> (N n, p): samples stacked, joints interleaved (sample 0 joints 1..n, sample 1, ...)."""
+    return y.reshape(-1, y.shape[-1])
