@@ -1,0 +1,39 @@
+"""Command line: ``python -m benchmark <command> [options]`` (also the ``torquebench`` console script).
+
+Each command lives in the module that holds its work; this file only dispatches (imports are lazy so that
+``--help`` is instant).
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+#: command -> (module, function taking argv, one-line help)
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "run": ("benchmark.experiment", "cli_main", "the benchmark: identification, predictors, tables, PDF report"),
+    "model": ("benchmark.model_report", "cli_main", "CURA6 model summary, regressor and base-parameter report"),
+    "twin": ("benchmark.data.twin", "cli_main", "generate (or reuse) the CURA6 twin and print its per-split summary"),
+    "ur10e": ("benchmark.data.ur10e", "cli_main", "load the UR10e set and print its summary and input defects"),
+    "excitation": ("identification.excitation", "cli_main", "optimise a Fourier excitation trajectory (IPOPT)"),
+    "identify-ur10e": ("benchmark.ur10e_identification", "cli_main", "identify the UR10e and print validation"),
+}
+
+
+def usage() -> str:
+    lines = ["usage: python -m benchmark <command> [options]", "", "commands:"]
+    lines += [f"  {name:<16} {help_}" for name, (_, _, help_) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    cmd, rest = argv[0], argv[1:]
+    if cmd not in COMMANDS:
+        print(f"unknown command {cmd!r}\n\n{usage()}", file=sys.stderr)
+        return 2
+    module, func, _ = COMMANDS[cmd]
+    return int(getattr(importlib.import_module(module), func)(rest) or 0)
