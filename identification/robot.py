@@ -158,7 +158,8 @@ class RobotModel:
             if bad.size:
                 k, j = bad[0]
                 raise ValueError(
-                    f"{self.name}: joint {j + 1} {what} {x[k, j]:.4g} at sample {k} is outside [{lo[j]:.4g}, {hi[j]:.4g}]"
+                    f"{self.name}: joint {j + 1} {what} {x[k, j]:.4g} at sample {k} "
+                    f"is outside [{lo[j]:.4g}, {hi[j]:.4g}]"
                 )
 
     # --- export ------------------------------------------------------------------------------------------------
