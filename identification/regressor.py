@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from identification import _fast
 from identification.parameters import N_INERTIAL, check_friction_kinds
 
 DEFAULT_COULOMB_EPS = 0.01  # rad/s; Coulomb friction uses tanh(qd / eps) (smooth sign); eps = 0 gives sign(qd)
@@ -156,6 +157,14 @@ def observation_matrix(robot, q, qd, qdd) -> np.ndarray:
     """
     chain = chain_of(robot)
     q, qd, qdd = _as_batch(q, qd, qdd, chain.n)
+    lib = _fast.kernel() if chain.n <= _fast.MAX_JOINTS else None
+    if lib is not None:
+        return _fast.observation_matrix(lib, chain, q, qd, qdd)
+    return _observation_matrix_numpy(chain, q, qd, qdd)
+
+
+def _observation_matrix_numpy(chain: Chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """Numpy reference of :func:`observation_matrix` (used where the compiled kernel is unavailable)."""
     n = chain.n
     out = np.zeros((q.shape[0], 6 * n, N_INERTIAL * n))
     for i, blk in enumerate(_wrench_blocks(chain, q, qd, qdd)):
@@ -196,11 +205,25 @@ def torque_regressor(robot, q, qd, qdd, friction: Sequence[str] = (),
     chain = chain_of(robot)
     q, qd, qdd = _as_batch(q, qd, qdd, chain.n)
     n = chain.n
+    kinds = check_friction_kinds(friction) if friction else ()
+    lib = _fast.kernel() if n <= _fast.MAX_JOINTS else None
+    if lib is None:
+        y = _torque_regressor_numpy(chain, q, qd, qdd)
+        if kinds:
+            y = np.concatenate([y, friction_columns(qd, qdd, kinds, coulomb_eps)], axis=2)
+        return y
+    y = _fast.torque_regressor(lib, chain, q, qd, qdd, extra_cols=n * len(kinds))
+    if kinds:
+        y[:, :, N_INERTIAL * n :] = friction_columns(qd, qdd, kinds, coulomb_eps)
+    return y
+
+
+def _torque_regressor_numpy(chain: Chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """Numpy reference of the inertial part of :func:`torque_regressor` (N, n, 10n)."""
+    n = chain.n
     y = np.zeros((q.shape[0], n, N_INERTIAL * n))
     for i, blk in enumerate(_wrench_blocks(chain, q, qd, qdd)):
         y[:, i, N_INERTIAL * i :] = np.einsum("k,nkp->np", chain.axis[i], blk[:, 3:6, :])
-    if friction:
-        y = np.concatenate([y, friction_columns(qd, qdd, friction, coulomb_eps)], axis=2)
     return y
 
 

@@ -3,17 +3,62 @@
 Signals are as the robot gives them (no filtering): time ``t`` [s], motor/joint position ``q`` [rad], feedback
 velocity ``qd`` [rad/s], and either motor current ``current`` [A] or joint torque ``tau`` [Nm] (both may be present;
 ``tau = drive_gain * current`` is derived in :mod:`benchmark.data.preprocess`). Metadata says what the clip is.
+
+Bad input is never used silently: every check below yields :class:`Defect` records (file, 1-based row, field,
+value, reason). Loaders raise :class:`BadInputError` listing them, or -- with an explicit ``repair=True`` -- drop the
+offending rows and report every dropped row (:class:`RepairReport`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+#: defects shown in full in an error message; the rest are counted (all are kept in ``BadInputError.defects``)
+MAX_DEFECTS_IN_MESSAGE = 12
+
+
+@dataclass(frozen=True)
+class Defect:
+    """One bad value: ``row`` is the 1-based line (CSV) or row (Parquet) number in ``file``."""
+
+    file: str
+    row: int
+    field: str
+    value: str
+    reason: str
+
+    def __str__(self) -> str:
+        return f"{self.file}: row {self.row}, field {self.field!r} = {self.value}: {self.reason}"
+
 
 class BadInputError(ValueError):
-    """Input data that cannot be used as it is; the message names the file, the row and the field."""
+    """Input data that cannot be used as it is; the message names the file, the row and the field.
+
+    ``defects`` holds every :class:`Defect` found (the message shows the first :data:`MAX_DEFECTS_IN_MESSAGE`).
+    """
+
+    def __init__(self, message: str, defects: Sequence[Defect] = ()):
+        super().__init__(message)
+        self.defects: list[Defect] = list(defects)
+
+
+@dataclass
+class RepairReport:
+    """What ``repair=True`` dropped: every defect found and the sorted 1-based rows removed."""
+
+    file: str
+    defects: list[Defect]
+    dropped_rows: list[int]
+
+    def __str__(self) -> str:
+        if not self.dropped_rows:
+            return f"{self.file}: no defects"
+        lines = [f"{self.file}: dropped {len(self.dropped_rows)} row(s): {self.dropped_rows}"]
+        lines += [f"  {d}" for d in self.defects]
+        return "\n".join(lines)
 
 
 @dataclass
@@ -47,3 +92,117 @@ class Clip:
     @property
     def n_joints(self) -> int:
         return int(self.q.shape[1])
+
+
+# --- checks -----------------------------------------------------------------------------------------------------
+def _fmt(x: float) -> str:
+    s = f"{x:.6g}"
+    return s if len(s) < 40 else s[:37] + "..."
+
+
+def check_finite(data: np.ndarray, names: Sequence[str], rows: np.ndarray, file: str) -> list[Defect]:
+    """NaN/inf entries of ``data`` (R, C) -> defects (``rows`` gives each row's 1-based number)."""
+    bad = np.argwhere(~np.isfinite(data))
+    return [Defect(file, int(rows[r]), names[c], _fmt(data[r, c]), "not a finite number") for r, c in bad]
+
+
+def check_bounds(data: np.ndarray, names: Sequence[str], rows: np.ndarray, file: str, lo: np.ndarray,
+                 hi: np.ndarray, what: str) -> list[Defect]:
+    """Entries outside ``[lo, hi]`` (per column) -> defects; ``what`` names the limit (e.g. "position limit")."""
+    lo = np.broadcast_to(np.asarray(lo, float), (data.shape[1],))
+    hi = np.broadcast_to(np.asarray(hi, float), (data.shape[1],))
+    with np.errstate(invalid="ignore"):
+        bad = np.argwhere(np.isfinite(data) & ((data < lo) | (data > hi)))
+    return [
+        Defect(file, int(rows[r]), names[c], _fmt(data[r, c]), f"outside the {what} [{lo[c]:.4g}, {hi[c]:.4g}]")
+        for r, c in bad
+    ]
+
+
+def check_time(t: np.ndarray, rows: np.ndarray, file: str, name: str = "t", max_gap: float | None = None
+               ) -> list[Defect]:
+    """Non-monotonic or duplicated time stamps (and, if ``max_gap`` [s], jumps forward by more than it).
+
+    Each row is compared with the last row that passed, so one corrupted stamp flags one row, not all later ones.
+    """
+    out: list[Defect] = []
+    last = None
+    for k in range(t.shape[0]):
+        tk = t[k]
+        if not np.isfinite(tk):
+            continue
+        if last is not None:
+            if tk == last:
+                out.append(Defect(file, int(rows[k]), name, _fmt(tk), f"duplicated time stamp (previous {last:.6g})"))
+                continue
+            if tk < last:
+                out.append(Defect(file, int(rows[k]), name, _fmt(tk),
+                                  f"time goes backwards (previous kept {last:.6g})"))
+                continue
+            if max_gap is not None and tk - last > max_gap:
+                out.append(Defect(file, int(rows[k]), name, _fmt(tk),
+                                  f"time jumps {tk - last:.4g} s forward (> {max_gap:.4g} s)"))
+                continue
+        last = tk
+    return out
+
+
+def check_continuity(t: np.ndarray, q: np.ndarray, rows: np.ndarray, file: str, names: Sequence[str],
+                     qd_max: np.ndarray, factor: float = 2.0, slack: float = 0.02, look: int = 10) -> list[Defect]:
+    """Position jumps no velocity within limits explains: ``|q_k - q_prev| > factor qd_max dt + slack`` [rad].
+
+    ``q_prev`` is the last row that passed; the first anchor is the first row consistent with its successor.
+    """
+    out: list[Defect] = []
+    T = t.shape[0]
+    if T < 2:
+        return out
+    qd_max = np.asarray(qd_max, float)
+
+    def ok(a: int, b: int) -> np.ndarray:
+        dt = abs(t[b] - t[a])
+        return np.abs(q[b] - q[a]) <= factor * qd_max * dt + slack
+
+    def agrees(k: int) -> bool:
+        """Row k is consistent with at least half of the next ``look`` rows (or there are none)."""
+        nxt = range(k + 1, min(T, k + 1 + look))
+        if not nxt:
+            return True
+        return 2 * sum(bool(ok(k, m).all()) for m in nxt) >= len(nxt)
+
+    anchor = 0
+    while anchor < T - 1 and not agrees(anchor):
+        anchor += 1
+    if anchor == T - 1:
+        anchor = 0
+    for k in range(anchor):
+        out.append(Defect(file, int(rows[k]), "q", "-",
+                          f"position inconsistent with the following {look} rows (velocity limits)"))
+    last = anchor
+    for k in range(anchor + 1, T):
+        good = ok(last, k)
+        if good.all() and agrees(k):
+            last = k
+            continue
+        j = int(np.argmin(good)) if not good.all() else int(np.argmax(np.abs(q[k] - q[last])))
+        out.append(Defect(file, int(rows[k]), names[j], _fmt(q[k, j]),
+                          f"position jumps {q[k, j] - q[last, j]:+.4g} rad in {t[k] - t[last]:.4g} s from the last "
+                          f"good row, or disagrees with the following rows (velocity limit {qd_max[j]:.4g} rad/s)"))
+    return out
+
+
+def raise_or_repair(defects: Sequence[Defect], n_rows: int, row_numbers: np.ndarray, file: str, repair: bool,
+                    ) -> tuple[np.ndarray, RepairReport]:
+    """With defects and ``repair`` False: raise :class:`BadInputError`. Else return the keep-mask and the report."""
+    defects = sorted(defects, key=lambda d: (d.row, d.field))
+    if defects and not repair:
+        shown = "\n  ".join(str(d) for d in defects[:MAX_DEFECTS_IN_MESSAGE])
+        more = len(defects) - MAX_DEFECTS_IN_MESSAGE
+        rows = sorted({d.row for d in defects})
+        msg = (f"{file}: {len(defects)} bad value(s) in {len(rows)} row(s):\n  {shown}"
+               + (f"\n  ... and {more} more" if more > 0 else "")
+               + "\n(pass repair=True / --repair to drop these rows; every dropped row is reported)")
+        raise BadInputError(msg, defects)
+    dropped = sorted({d.row for d in defects})
+    keep = ~np.isin(row_numbers, np.asarray(dropped, dtype=row_numbers.dtype))
+    return keep, RepairReport(file, list(defects), dropped)

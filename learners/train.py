@@ -1,0 +1,293 @@
+"""Training of the network predictors, as the paper plus the usual safeguards.
+
+* Adam, batch 512, MSE loss on standardised targets (the paper).
+* Standardisation: per-feature mean/std of the inputs and per-joint mean/std of the targets, fitted on the
+  training windows only (a feature with zero spread gets std 1).
+* Validation: the ``val`` windows when given; otherwise the *last* ``val_fraction`` (default 20%, the paper's
+  80/20) of the training windows in their given order, a contiguous block, because overlapping windows of a random
+  split would leak. Early stopping on the validation loss with ``patience`` epochs; the best weights are restored.
+* Learning-rate schedule ``lr_schedule="plateau"`` (default): halve the rate when the validation loss has not
+  improved for ``max(1, patience // 3)`` epochs, floor ``lr / 64``; ``"none"`` keeps it constant.
+* ``max_train_windows``: a fixed random subset (by ``seed``) of the training windows, for quick budgets.
+* Fixed seeds: ``seed`` sets the weight initialisation, batch order and dropout; on CPU the results are
+  deterministic for a given thread count.
+* Threads: ``torch.set_num_threads(n_threads)``, by default the CPUs this process may use (sched_getaffinity).
+* Progress bar (tqdm, stderr): epoch, train/validation loss, learning rate, elapsed time.
+
+Targets: ``target="absolute"`` learns ``tau(t+1)``; ``target="increment"`` (forecast task only) learns
+``tau(t+1) - tau(t)`` and ``predict`` adds ``tau(t)`` back. Subclasses may add a model-based offset (the hybrid).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from benchmark.data.windows import WindowSet
+from learners.base import Predictor
+
+TARGETS = ("absolute", "increment")
+LR_SCHEDULES = ("plateau", "none")
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def configure_threads(n_threads: int | None = None) -> int:
+    """Set torch's intra-op threads (default: the available CPUs); returns the number set."""
+    n = int(n_threads) if n_threads else available_cpus()
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+    return n
+
+
+class Standardizer:
+    """Per-column mean/std over all leading axes; ``std == 0`` columns are left unscaled (std 1)."""
+
+    def __init__(self, mean: np.ndarray, std: np.ndarray) -> None:
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.std = np.asarray(std, dtype=np.float64)
+
+    @classmethod
+    def fit(cls, a: np.ndarray) -> Standardizer:
+        flat = np.asarray(a, dtype=np.float64).reshape(-1, a.shape[-1])
+        std = flat.std(axis=0)
+        return cls(flat.mean(axis=0), np.where(std > 1e-12, std, 1.0))
+
+    def transform(self, a: np.ndarray) -> np.ndarray:
+        return (np.asarray(a, dtype=np.float64) - self.mean) / self.std
+
+    def inverse(self, a: np.ndarray) -> np.ndarray:
+        return np.asarray(a, dtype=np.float64) * self.std + self.mean
+
+
+def to_channels_first(x: np.ndarray, scaler: Standardizer) -> torch.Tensor:
+    """Standardised float32 tensor ``(B, F, W)`` (contiguous) from windows ``(B, W, F)``; chunked to bound memory."""
+    b, w, f = x.shape
+    out = torch.empty((b, f, w), dtype=torch.float32)
+    mean, std = scaler.mean.astype(np.float32), scaler.std.astype(np.float32)
+    for s in range(0, b, 65536):
+        chunk = (np.asarray(x[s:s + 65536], dtype=np.float32) - mean) / std
+        out[s:s + chunk.shape[0]] = torch.from_numpy(np.ascontiguousarray(chunk.transpose(0, 2, 1)))
+    return out
+
+
+def _evaluate(module: nn.Module, x: torch.Tensor, y: torch.Tensor, chunk: int = 8192) -> float:
+    module.eval()
+    tot = 0.0
+    with torch.inference_mode():
+        for s in range(0, x.shape[0], chunk):
+            tot += float(((module(x[s:s + chunk]) - y[s:s + chunk]) ** 2).sum())
+    return tot / max(1, y.numel())
+
+
+def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torch.Tensor | None,
+                 yv: torch.Tensor | None, *, lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
+                 patience: int = 10, lr_schedule: str = "plateau", weight_decay: float = 0.0, seed: int = 0,
+                 progress: bool = True, desc: str = "train") -> list[dict[str, float]]:
+    """Adam + MSE with early stopping on ``(xv, yv)``; restores the best weights; returns the per-epoch history.
+
+    ``xt``: (N, F, W) standardised inputs, ``yt``: (N, n) standardised targets.
+    """
+    if lr_schedule not in LR_SCHEDULES:
+        raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {lr_schedule!r}")
+    gen = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam(module.parameters(), lr=lr, weight_decay=weight_decay)
+    sched = (torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(1, patience // 3),
+                                                        min_lr=lr / 64)
+             if lr_schedule == "plateau" and xv is not None else None)
+    best, best_state, bad = float("inf"), copy.deepcopy(module.state_dict()), 0
+    history: list[dict[str, float]] = []
+    n = xt.shape[0]
+    t0 = time.perf_counter()
+    bar = tqdm(range(1, max_epochs + 1), desc=desc, file=sys.stderr, disable=not progress, leave=False,
+               dynamic_ncols=True)
+    for epoch in bar:
+        module.train()
+        perm = torch.randperm(n, generator=gen)
+        tot = 0.0
+        for s in range(0, n, batch_size):
+            idx = perm[s:s + batch_size]
+            xb, yb = xt.index_select(0, idx), yt.index_select(0, idx)
+            opt.zero_grad(set_to_none=True)
+            loss = torch.mean((module(xb) - yb) ** 2)
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach()) * idx.numel()
+        train_loss = tot / n
+        val_loss = _evaluate(module, xv, yv) if xv is not None else train_loss
+        lr_now = opt.param_groups[0]["lr"]
+        history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "lr": lr_now,
+                        "time_s": time.perf_counter() - t0})
+        bar.set_postfix(train=f"{train_loss:.4g}", val=f"{val_loss:.4g}", lr=f"{lr_now:.2g}")
+        if sched is not None:
+            sched.step(val_loss)
+        if val_loss < best * (1 - 1e-4):
+            best, best_state, bad = val_loss, copy.deepcopy(module.state_dict()), 0
+        else:
+            bad += 1
+            if xv is not None and bad >= patience:
+                break
+    bar.close()
+    module.load_state_dict(best_state)
+    module.eval()
+    return history
+
+
+class NetworkPredictor(Predictor):
+    """Base of the neural predictors: standardisation, targets, training loop, save/load.
+
+    Training hyperparameters (all keyword arguments): ``target`` ("absolute" | "increment"), ``lr`` (Adam),
+    ``batch_size``, ``max_epochs``, ``patience`` (early stopping, epochs), ``lr_schedule`` ("plateau" | "none"),
+    ``weight_decay``, ``max_train_windows`` (None: all), ``val_fraction`` (when no ``val`` is given), ``seed``,
+    ``n_threads`` (None: all available CPUs), ``progress`` (tqdm bar), ``fast`` (use the pruned last-step
+    evaluation where the network has one; same results as the plain evaluation).
+    Subclasses implement ``_build_module(n_features, n_joints) -> nn.Module`` taking ``(B, F, W)``.
+    """
+
+    def __init__(self, target: str = "absolute", lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
+                 patience: int = 10, lr_schedule: str = "plateau", weight_decay: float = 0.0,
+                 max_train_windows: int | None = None, val_fraction: float = 0.2, seed: int = 0,
+                 n_threads: int | None = None, progress: bool = True, fast: bool = True) -> None:
+        self.target = target
+        self.lr = lr
+        self.batch_size = batch_size
+        self.max_epochs = max_epochs
+        self.patience = patience
+        self.lr_schedule = lr_schedule
+        self.weight_decay = weight_decay
+        self.max_train_windows = max_train_windows
+        self.val_fraction = val_fraction
+        self.seed = seed
+        self.n_threads = n_threads
+        self.progress = progress
+        self.fast = fast
+
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        import inspect
+
+        names: list[str] = []
+        for klass in cls.__mro__:
+            if "__init__" in vars(klass) and issubclass(klass, NetworkPredictor):
+                for p in inspect.signature(klass.__init__).parameters.values():
+                    if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) and p.name not in names:
+                        names.append(p.name)
+        return names
+
+    # --- hooks -------------------------------------------------------------------------------------------------
+    def _build_module(self, n_features: int, n_joints: int) -> nn.Module:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _needs_tau_last(self, task: str) -> bool:
+        return self.target == "increment"
+
+    def _offset(self, ws: WindowSet) -> np.ndarray:
+        """What is added to the network output [Nm]: 0 (absolute target) or tau(t) (increment)."""
+        if self.target == "increment":
+            return np.asarray(ws.tau_last, dtype=np.float64)
+        return np.zeros(ws.y.shape, dtype=np.float64)
+
+    def _fit_offset_model(self, train: WindowSet) -> None:
+        """Hook for predictors whose offset is itself fitted (the hybrid)."""
+
+    # --- fit / predict -----------------------------------------------------------------------------------------
+    def fit(self, train: WindowSet, val: WindowSet | None = None) -> NetworkPredictor:
+        if self.target not in TARGETS:
+            raise ValueError(f"{type(self).__name__}: target must be one of {TARGETS}, got {self.target!r}")
+        if self.target == "increment" and train.task != "forecast":
+            raise ValueError(f"{type(self).__name__}: target='increment' needs the forecast task (tau(t) in the "
+                             f"input), got task {train.task!r}")
+        self._check(train, fitting=True, need_tau_last=self._needs_tau_last(train.task))
+        if val is not None:
+            self._check(val, fitting=True, need_tau_last=self._needs_tau_last(train.task))
+            if val.task != train.task or val.x.shape[1:] != train.x.shape[1:]:
+                raise ValueError(f"{type(self).__name__}: validation windows {val.x.shape} / {val.task!r} do not "
+                                 f"match the training windows {train.x.shape} / {train.task!r}")
+        configure_threads(self.n_threads)
+        rng = np.random.default_rng(self.seed)
+        idx_train = np.arange(len(train))
+        if val is None:
+            n_val = int(round(len(train) * self.val_fraction))
+            idx_val, idx_train = idx_train[len(train) - n_val:], idx_train[:len(train) - n_val]
+        if self.max_train_windows is not None and idx_train.size > self.max_train_windows:
+            idx_train = np.sort(rng.choice(idx_train, size=self.max_train_windows, replace=False))
+        if idx_train.size == 0:
+            raise ValueError(f"{type(self).__name__}: no training windows left")
+
+        self.task_ = train.task
+        self.n_joints_ = train.n_joints
+        self.window_ = int(train.x.shape[1])
+        self.n_features_ = int(train.x.shape[2])
+        self._fit_offset_model(train)
+        off = self._offset(train)
+        x_tr = train.x[idx_train]
+        self.x_scaler_ = Standardizer.fit(x_tr)
+        self.y_scaler_ = Standardizer.fit(train.y[idx_train] - off[idx_train])
+        xt = to_channels_first(x_tr, self.x_scaler_)
+        yt = torch.from_numpy(self.y_scaler_.transform(train.y[idx_train] - off[idx_train]).astype(np.float32))
+        if val is not None:
+            xv = to_channels_first(val.x, self.x_scaler_)
+            yv = torch.from_numpy(self.y_scaler_.transform(val.y - self._offset(val)).astype(np.float32))
+        elif idx_val.size:
+            xv = to_channels_first(train.x[idx_val], self.x_scaler_)
+            yv = torch.from_numpy(self.y_scaler_.transform(train.y[idx_val] - off[idx_val]).astype(np.float32))
+        else:
+            xv = yv = None
+        torch.manual_seed(self.seed)
+        self.module_ = self._build_module(self.n_features_, self.n_joints_)
+        self.history_ = train_module(self.module_, xt, yt, xv, yv, lr=self.lr, batch_size=self.batch_size,
+                                     max_epochs=self.max_epochs, patience=self.patience,
+                                     lr_schedule=self.lr_schedule, weight_decay=self.weight_decay, seed=self.seed,
+                                     progress=self.progress, desc=self.name or type(self).__name__)
+        return self
+
+    def predict_standardised(self, ws: WindowSet, chunk: int = 8192) -> np.ndarray:
+        """Raw network output (standardised target units) ``(B, n)``."""
+        self._check(ws, need_tau_last=self._needs_tau_last(ws.task))
+        self.module_.eval()
+        out = np.empty((len(ws), self.n_joints_), dtype=np.float32)
+        with torch.inference_mode():
+            for s in range(0, len(ws), chunk):
+                xt = to_channels_first(ws.x[s:s + chunk], self.x_scaler_)
+                out[s:s + xt.shape[0]] = self.module_(xt).numpy()
+        return out
+
+    def predict(self, ws: WindowSet) -> np.ndarray:
+        """Joint torques at t+1 [Nm], ``(B, n)``."""
+        z = self.predict_standardised(ws)
+        return self.y_scaler_.inverse(z) + self._offset(ws)
+
+    @property
+    def n_parameters_(self) -> int:
+        return sum(p.numel() for p in self.module_.parameters())
+
+    # --- save / load -------------------------------------------------------------------------------------------
+    def _get_state(self) -> dict[str, Any]:
+        return {"task_": self.task_, "n_joints_": self.n_joints_, "window_": self.window_,
+                "n_features_": self.n_features_, "history_": self.history_,
+                "x_scaler_": (self.x_scaler_.mean, self.x_scaler_.std),
+                "y_scaler_": (self.y_scaler_.mean, self.y_scaler_.std),
+                "module_": {k: v.detach().cpu().clone() for k, v in self.module_.state_dict().items()}}
+
+    def _set_state(self, state: dict[str, Any]) -> None:
+        for k in ("task_", "n_joints_", "window_", "n_features_", "history_"):
+            setattr(self, k, state[k])
+        self.x_scaler_ = Standardizer(*state["x_scaler_"])
+        self.y_scaler_ = Standardizer(*state["y_scaler_"])
+        self.module_ = self._build_module(self.n_features_, self.n_joints_)
+        self.module_.load_state_dict(state["module_"])
+        self.module_.eval()
