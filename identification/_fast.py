@@ -1,10 +1,12 @@
 """Compiled fast path of :mod:`identification.regressor` (a small C kernel, built with the system C compiler).
 
-The kernel evaluates, per sample and with a plain loop over the ``N`` samples, the same quantities as the numpy
-reference in :mod:`identification.regressor` (Pinocchio's conventions; see there):
+The kernel evaluates the same quantities as the numpy reference in :mod:`identification.regressor` (Pinocchio's
+conventions; see there), looping over the ``N`` samples ``TB_W`` at a time in SIMD lanes (GCC/Clang vector
+extensions; 4 lanes with AVX, else 2):
 
-* forward pass: joint rotations ``R0_i exp([s_i] q_i)``, body velocities ``(v, w)`` [m/s, rad/s] and spatial
-  accelerations ``(a, alpha)`` [m/s^2, rad/s^2] in each body frame, gravity entering as a base acceleration;
+* forward pass: joint rotations ``R0_i exp([s_i] q_i) = A_i + cos(q_i) B_i + sin(q_i) C_i`` (cos and sin come from
+  numpy's vectorised ufuncs), body velocities ``(v, w)`` [m/s, rad/s] and spatial accelerations ``(a, alpha)``
+  [m/s^2, rad/s^2] in each body frame, gravity entering as a base acceleration;
 * torque rows by *projecting joint axes forward*: ``Y_ij = (X_{j<-i} S_i)^T K_j`` for ``j >= i`` (the motion
   vector of joint axis ``i`` carried into frame ``j`` and contracted with body ``j``'s 6x10 regressor), using the
   zero pattern of ``K_j`` in closed form;
@@ -14,9 +16,10 @@ reference in :mod:`identification.regressor` (Pinocchio's conventions; see there
 Nothing is approximated: the results equal Pinocchio's to rounding (~1e-15 relative). The kernel is generic (any
 serial revolute chain of up to :data:`MAX_JOINTS` joints; the chain's constants are arguments), so it is compiled
 once per machine: at first use the C source is written to a cache folder (``<repo>/.cache/``, or the folder in the
-environment variable ``TORQUEBENCH_CACHE``) and compiled with ``$CC``, ``cc`` or ``gcc`` into a shared library named
-by a hash of source, flags and compiler, then loaded through :mod:`ctypes`. Where no compiler exists, the build
-fails, or ``TORQUEBENCH_NO_C=1`` is set, :func:`kernel` returns ``None`` and callers use the numpy reference.
+environment variable ``TORQUEBENCH_CACHE``) and compiled with ``$CC``, ``cc`` or ``gcc`` (``-O3 -march=native``,
+retried without ``-march=native``) into a shared library named by a hash of source, flags, compiler and CPU, then
+loaded through :mod:`ctypes`. Where no compiler exists, the build fails, or ``TORQUEBENCH_NO_C=1`` is set,
+:func:`kernel` returns ``None`` (with a ``RuntimeWarning`` saying why) and callers use numpy.
 """
 
 from __future__ import annotations
@@ -35,211 +38,242 @@ from pathlib import Path
 import numpy as np
 
 MAX_JOINTS = 32
-CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-fast-math", "-ffp-contract=off")
+CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-fast-math", "-ffp-contract=fast")
+#: tried first: this CPU's vector units (the cache key holds a CPU fingerprint, so a moved cache is never reused
+#: on another CPU); without them where the compiler rejects it
+NATIVE_FLAGS = ("-march=native",)
 
 C_SOURCE = r"""
-#include <math.h>
-#include <stdint.h>
-#include <stdlib.h>
+/* torquebench regressor kernel. Samples are processed TB_W at a time in SIMD lanes (GCC/Clang vector extensions). */
 #include <string.h>
-#if defined(__SSE2__)
-#include <emmintrin.h>
-#endif
 
 #define MAXJ 32
+#ifndef TB_W
+#if defined(__AVX__)
+#define TB_W 4
+#else
+#define TB_W 2
+#endif
+#endif
+typedef double vd __attribute__((vector_size(8 * TB_W)));
 
-static inline void cross3(const double *a, const double *b, double *o) {
+typedef struct { double A[9], B[9], C[9]; } joint_t; /* R(q) = A + cos(q) B + sin(q) C */
+
+typedef struct {
+    vd R[9];          /* parent <- child rotation, row-major */
+    vd w[3], al[3];   /* angular velocity [rad/s], spatial angular acceleration [rad/s^2] */
+    vd ae[3];         /* classical linear acceleration of the origin incl. gravity [m/s^2] */
+    vd F[9];          /* force rows of K, columns mc: [al]x + [w]x^2 (row-major 3x3) */
+    vd Mi[18];        /* moment rows of K, inertia columns: L(al) + [w]x L(w) (row-major 3x6) */
+} body_t;
+
+static inline void cross3(const vd *a, const vd *b, vd *o) {
     o[0] = a[1] * b[2] - a[2] * b[1];
     o[1] = a[2] * b[0] - a[0] * b[2];
     o[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-/* o = R^T x (R row-major 3x3) */
-static inline void rtmul(const double *R, const double *x, double *o) {
+static inline void rtmul(const vd *R, const vd *x, vd *o) { /* o = R^T x */
     o[0] = R[0] * x[0] + R[3] * x[1] + R[6] * x[2];
     o[1] = R[1] * x[0] + R[4] * x[1] + R[7] * x[2];
     o[2] = R[2] * x[0] + R[5] * x[1] + R[8] * x[2];
 }
 
-/* o = R x */
-static inline void rmul(const double *R, const double *x, double *o) {
-    o[0] = R[0] * x[0] + R[1] * x[1] + R[2] * x[2];
-    o[1] = R[3] * x[0] + R[4] * x[1] + R[5] * x[2];
-    o[2] = R[6] * x[0] + R[7] * x[1] + R[8] * x[2];
-}
-
-/* Copy m doubles from a cache-resident buffer to the output with non-temporal (streaming) stores where possible:
-   the output is written once and not read back soon, so this avoids reading its cache lines first. */
-static void put(double *dst, const double *src, long m) {
-#if defined(__SSE2__)
-    long i = 0;
-    if (((uintptr_t)dst & 15) != 0) { dst[0] = src[0]; i = 1; }
-    for (; i + 2 <= m; i += 2) _mm_stream_pd(dst + i, _mm_loadu_pd(src + i));
-    for (; i < m; ++i) dst[i] = src[i];
-#else
-    memcpy(dst, src, sizeof(double) * m);
-#endif
-}
-
-typedef struct { double R[9], w[3], v[3], al[3], ae[3]; } body_t;
-
-/* Forward pass for one sample: per body rotation parent<-child and motion in the body frame.
-   ae = a + w x v (classical linear acceleration of the frame origin, gravity included). */
-static void forward(int n, const double *rot, const double *pos, const double *axis, const double *grav,
-                    const double *q, const double *qd, const double *qdd, body_t *B) {
-    double w[3] = {0, 0, 0}, v[3] = {0, 0, 0}, al[3] = {0, 0, 0};
-    double a[3] = {-grav[0], -grav[1], -grav[2]};
+static void prepare(int n, const double *rot, const double *axis, joint_t *J) {
     for (int k = 0; k < n; ++k) {
-        const double *s = axis + 3 * k, *R0 = rot + 9 * k, *p = pos + 3 * k;
-        double c = cos(q[k]), sn = sin(q[k]), oc = 1.0 - c;
-        double Rq[9];
-        Rq[0] = c + oc * s[0] * s[0];        Rq[1] = oc * s[0] * s[1] - sn * s[2]; Rq[2] = oc * s[0] * s[2] + sn * s[1];
-        Rq[3] = oc * s[1] * s[0] + sn * s[2]; Rq[4] = c + oc * s[1] * s[1];        Rq[5] = oc * s[1] * s[2] - sn * s[0];
-        Rq[6] = oc * s[2] * s[0] - sn * s[1]; Rq[7] = oc * s[2] * s[1] + sn * s[0]; Rq[8] = c + oc * s[2] * s[2];
-        double *R = B[k].R;
+        const double *R0 = rot + 9 * k, *s = axis + 3 * k;
+        double S[9] = {0, -s[2], s[1], s[2], 0, -s[0], -s[1], s[0], 0};
         for (int r = 0; r < 3; ++r)
-            for (int cc = 0; cc < 3; ++cc)
-                R[3 * r + cc] = R0[3 * r] * Rq[cc] + R0[3 * r + 1] * Rq[3 + cc] + R0[3 * r + 2] * Rq[6 + cc];
-        double t[3], u[3], sq[3] = {s[0] * qd[k], s[1] * qd[k], s[2] * qd[k]};
-        double wn[3], vn[3], aln[3], an[3];
-        rtmul(R, w, wn); wn[0] += sq[0]; wn[1] += sq[1]; wn[2] += sq[2];
-        cross3(w, p, t); t[0] += v[0]; t[1] += v[1]; t[2] += v[2]; rtmul(R, t, vn);
-        rtmul(R, al, aln); cross3(wn, sq, u);
-        aln[0] += s[0] * qdd[k] + u[0]; aln[1] += s[1] * qdd[k] + u[1]; aln[2] += s[2] * qdd[k] + u[2];
-        cross3(al, p, t); t[0] += a[0]; t[1] += a[1]; t[2] += a[2]; rtmul(R, t, an); cross3(vn, sq, u);
-        an[0] += u[0]; an[1] += u[1]; an[2] += u[2];
-        memcpy(w, wn, sizeof w); memcpy(v, vn, sizeof v); memcpy(al, aln, sizeof al); memcpy(a, an, sizeof a);
-        memcpy(B[k].w, w, sizeof w); memcpy(B[k].v, v, sizeof v); memcpy(B[k].al, al, sizeof al);
-        cross3(w, v, t);
-        B[k].ae[0] = a[0] + t[0]; B[k].ae[1] = a[1] + t[1]; B[k].ae[2] = a[2] + t[2];
+            for (int c = 0; c < 3; ++c) {
+                double a = 0, x = 0;
+                for (int m = 0; m < 3; ++m) {
+                    a += R0[3 * r + m] * s[m] * s[c];
+                    x += R0[3 * r + m] * S[3 * m + c];
+                }
+                J[k].A[3 * r + c] = a;
+                J[k].B[3 * r + c] = R0[3 * r + c] - a;
+                J[k].C[3 * r + c] = x;
+            }
     }
 }
 
-/* y[0..9] = (l, g)^T K(body): contraction of a motion vector (linear l, angular g) with the 6x10 body regressor. */
-static inline void contract(const body_t *b, const double *l, const double *g, double *y) {
-    const double *w = b->w, *al = b->al, *ae = b->ae;
-    double t[3], u[3], h[3];
-    y[0] = l[0] * ae[0] + l[1] * ae[1] + l[2] * ae[2];
-    /* l x alpha + w x (w x l) + ae x g */
-    cross3(w, l, t); cross3(w, t, u);
-    y[1] = l[1] * al[2] - l[2] * al[1] + u[0] + ae[1] * g[2] - ae[2] * g[1];
-    y[2] = l[2] * al[0] - l[0] * al[2] + u[1] + ae[2] * g[0] - ae[0] * g[2];
-    y[3] = l[0] * al[1] - l[1] * al[0] + u[2] + ae[0] * g[1] - ae[1] * g[0];
-    /* g^T I alpha + h^T I w, h = g x w; I params [xx, xy, yy, xz, yz, zz] */
-    cross3(g, w, h);
-    y[4] = g[0] * al[0] + h[0] * w[0];
-    y[5] = g[0] * al[1] + g[1] * al[0] + h[0] * w[1] + h[1] * w[0];
-    y[6] = g[1] * al[1] + h[1] * w[1];
-    y[7] = g[0] * al[2] + g[2] * al[0] + h[0] * w[2] + h[2] * w[0];
-    y[8] = g[1] * al[2] + g[2] * al[1] + h[1] * w[2] + h[2] * w[1];
-    y[9] = g[2] * al[2] + h[2] * w[2];
+/* Forward pass for TB_W samples: rotations, motion and the non-trivial entries of each body regressor K. */
+static void forward(int n, const joint_t *J, const double *pos, const double *axis, const double *grav,
+                    const vd *cq, const vd *sq, const vd *qd, const vd *qdd, body_t *B) {
+    vd z = {0};
+    vd w[3] = {z, z, z}, v[3] = {z, z, z}, al[3] = {z, z, z};
+    vd a[3] = {z - grav[0], z - grav[1], z - grav[2]};
+    for (int k = 0; k < n; ++k) {
+        const double *s = axis + 3 * k, *p = pos + 3 * k;
+        body_t *b = &B[k];
+        vd *R = b->R;
+        for (int m = 0; m < 9; ++m) R[m] = J[k].A[m] + cq[k] * J[k].B[m] + sq[k] * J[k].C[m];
+        vd t[3], u[3], sqd[3] = {qd[k] * s[0], qd[k] * s[1], qd[k] * s[2]};
+        vd wn[3], vn[3], aln[3], an[3];
+        rtmul(R, w, wn);
+        wn[0] += sqd[0]; wn[1] += sqd[1]; wn[2] += sqd[2];
+        cross3(w, (const vd[3]){z + p[0], z + p[1], z + p[2]}, t);
+        t[0] += v[0]; t[1] += v[1]; t[2] += v[2];
+        rtmul(R, t, vn);
+        rtmul(R, al, aln);
+        cross3(wn, sqd, u);
+        aln[0] += qdd[k] * s[0] + u[0]; aln[1] += qdd[k] * s[1] + u[1]; aln[2] += qdd[k] * s[2] + u[2];
+        cross3(al, (const vd[3]){z + p[0], z + p[1], z + p[2]}, t);
+        t[0] += a[0]; t[1] += a[1]; t[2] += a[2];
+        rtmul(R, t, an);
+        cross3(vn, sqd, u);
+        an[0] += u[0]; an[1] += u[1]; an[2] += u[2];
+        for (int m = 0; m < 3; ++m) { w[m] = wn[m]; v[m] = vn[m]; al[m] = aln[m]; a[m] = an[m]; }
+        cross3(w, v, t);
+        for (int m = 0; m < 3; ++m) { b->w[m] = w[m]; b->al[m] = al[m]; b->ae[m] = a[m] + t[m]; }
+        vd xx = w[0] * w[0], yy = w[1] * w[1], zz = w[2] * w[2];
+        vd xy = w[0] * w[1], xz = w[0] * w[2], yz = w[1] * w[2];
+        vd *F = b->F, *M = b->Mi;
+        F[0] = -(yy + zz);   F[1] = xy - al[2];    F[2] = xz + al[1];
+        F[3] = xy + al[2];   F[4] = -(xx + zz);    F[5] = yz - al[0];
+        F[6] = xz - al[1];   F[7] = yz + al[0];    F[8] = -(xx + yy);
+        M[0] = al[0];        M[1] = al[1] - xz;    M[2] = -yz;         M[3] = al[2] + xy;  M[4] = yy - zz; M[5] = yz;
+        M[6] = xz;           M[7] = al[0] + yz;    M[8] = al[1];       M[9] = zz - xx;     M[10] = al[2] - xy;
+        M[11] = -xz;
+        M[12] = -xy;         M[13] = xx - yy;      M[14] = xy;         M[15] = al[0] - yz; M[16] = al[1] + xz;
+        M[17] = al[2];
+    }
 }
 
-/* Joint-torque regressor: Y (N x n x ld), columns 0..10n-1 written (zeros below the block diagonal). */
+/* y[0..9] = (l, g)^T K: a motion vector (linear l, angular g) contracted with the 6x10 body regressor. */
+static inline void contract(const body_t *b, const vd *l, const vd *g, vd *y) {
+    const vd *ae = b->ae, *F = b->F, *M = b->Mi;
+    y[0] = l[0] * ae[0] + l[1] * ae[1] + l[2] * ae[2];
+    y[1] = l[0] * F[0] + l[1] * F[3] + l[2] * F[6] + (ae[1] * g[2] - ae[2] * g[1]);
+    y[2] = l[0] * F[1] + l[1] * F[4] + l[2] * F[7] + (ae[2] * g[0] - ae[0] * g[2]);
+    y[3] = l[0] * F[2] + l[1] * F[5] + l[2] * F[8] + (ae[0] * g[1] - ae[1] * g[0]);
+    for (int c = 0; c < 6; ++c) y[4 + c] = g[0] * M[c] + g[1] * M[6 + c] + g[2] * M[12 + c];
+}
+
+/* Gather TB_W samples starting at k (the last one repeated past N); returns how many are real. */
+static int gather(int n, long N, long k, const double *cq, const double *sq, const double *qd, const double *qdd,
+                  vd *vc, vd *vs, vd *vqd, vd *vqdd, long *idx) {
+    int m = (N - k) < TB_W ? (int)(N - k) : TB_W;
+    for (int l = 0; l < TB_W; ++l) idx[l] = k + (l < m ? l : m - 1);
+    for (int j = 0; j < n; ++j)
+        for (int l = 0; l < TB_W; ++l) {
+            long o = idx[l] * n + j;
+            vc[j][l] = cq[o]; vs[j][l] = sq[o]; vqd[j][l] = qd[o]; vqdd[j][l] = qdd[o];
+        }
+    return m;
+}
+
+/* Joint-torque regressor Y (N x n x ld); columns 0..10n-1 written, zeros below the block diagonal.
+   cq, sq: cos and sin of q (N x n); qd [rad/s], qdd [rad/s^2] (N x n). */
 int tb_torque_regressor(int n, long N, const double *rot, const double *pos, const double *axis,
-                        const double *grav, const double *q, const double *qd, const double *qdd,
-                        double *Y, long ld) {
+                        const double *grav, const double *cq, const double *sq, const double *qd,
+                        const double *qdd, double *Y, long ld) {
     if (n < 1 || n > MAXJ) return 1;
+    joint_t J[MAXJ];
     body_t B[MAXJ];
-    for (long k = 0; k < N; ++k) {
-        forward(n, rot, pos, axis, grav, q + k * n, qd + k * n, qdd + k * n, B);
-        double *Yk = Y + k * n * ld;
+    vd vc[MAXJ], vs[MAXJ], vqd[MAXJ], vqdd[MAXJ], y[10];
+    long idx[TB_W];
+    prepare(n, rot, axis, J);
+    for (long k = 0; k < N; k += TB_W) {
+        int m = gather(n, N, k, cq, sq, qd, qdd, vc, vs, vqd, vqdd, idx);
+        forward(n, J, pos, axis, grav, vc, vs, vqd, vqdd, B);
         for (int i = 0; i < n; ++i) {
-            double *row = Yk + i * ld;
-            memset(row, 0, sizeof(double) * 10 * i);
-            double l[3] = {0, 0, 0}, g[3] = {axis[3 * i], axis[3 * i + 1], axis[3 * i + 2]};
-            contract(&B[i], l, g, row + 10 * i);
-            for (int j = i + 1; j < n; ++j) {
-                const double *p = pos + 3 * j;
-                double t[3], ln[3], gn[3];
-                cross3(g, p, t); t[0] += l[0]; t[1] += l[1]; t[2] += l[2];
-                rtmul(B[j].R, t, ln); rtmul(B[j].R, g, gn);
-                memcpy(l, ln, sizeof l); memcpy(g, gn, sizeof g);
-                contract(&B[j], l, g, row + 10 * j);
+            vd z = {0};
+            vd l[3] = {z, z, z}, g[3] = {z + axis[3 * i], z + axis[3 * i + 1], z + axis[3 * i + 2]};
+            for (int lane = 0; lane < m; ++lane) memset(Y + (idx[lane] * n + i) * ld, 0, sizeof(double) * 10 * i);
+            for (int j = i; j < n; ++j) {
+                if (j > i) { /* carry the axis of joint i into frame j */
+                    const double *p = pos + 3 * j;
+                    vd t[3] = {l[0] + (g[1] * p[2] - g[2] * p[1]), l[1] + (g[2] * p[0] - g[0] * p[2]),
+                               l[2] + (g[0] * p[1] - g[1] * p[0])};
+                    vd gn[3];
+                    rtmul(B[j].R, t, l);
+                    rtmul(B[j].R, g, gn);
+                    g[0] = gn[0]; g[1] = gn[1]; g[2] = gn[2];
+                }
+                contract(&B[j], l, g, y);
+                for (int lane = 0; lane < m; ++lane) {
+                    double *row = Y + (idx[lane] * n + i) * ld + 10 * j;
+                    for (int c = 0; c < 10; ++c) row[c] = y[c][lane];
+                }
             }
         }
     }
     return 0;
 }
 
-/* Stacked observation matrix: O (N x 6n x 10n), block (i, j) = X*_{i<-j} K_j for j >= i, zero below. */
+/* Stacked observation matrix O (N x 6n x 10n): block (i, j) = X*_{i<-j} K_j for j >= i, zero below. */
 int tb_observation_matrix(int n, long N, const double *rot, const double *pos, const double *axis,
-                          const double *grav, const double *q, const double *qd, const double *qdd, double *O) {
+                          const double *grav, const double *cq, const double *sq, const double *qd,
+                          const double *qdd, double *O) {
     if (n < 1 || n > MAXJ) return 1;
+    joint_t J[MAXJ];
     body_t B[MAXJ];
+    vd vc[MAXJ], vs[MAXJ], vqd[MAXJ], vqdd[MAXJ];
+    long idx[TB_W];
     const long ld = 10L * n, size = 6L * n * ld;
-    double *Ok = (double *)calloc((size_t)size, sizeof(double)); /* one sample, cache resident */
-    if (!Ok) return 2;
-    for (long k = 0; k < N; ++k) {
-        forward(n, rot, pos, axis, grav, q + k * n, qd + k * n, qdd + k * n, B);
+    prepare(n, rot, axis, J);
+    for (long k = 0; k < N; k += TB_W) {
+        int m = gather(n, N, k, cq, sq, qd, qdd, vc, vs, vqd, vqdd, idx);
+        forward(n, J, pos, axis, grav, vc, vs, vqd, vqdd, B);
+        for (int lane = 0; lane < m; ++lane)
+            for (int i = 1; i < n; ++i)
+                for (int r = 0; r < 6; ++r) memset(O + idx[lane] * size + (6 * i + r) * ld, 0, sizeof(double) * 10 * i);
         for (int j = 0; j < n; ++j) {
             const body_t *b = &B[j];
-            const double *w = b->w, *al = b->al, *ae = b->ae;
-            /* K_j: force rows F (3x4 non-zero: cols 0..3), moment rows M (3x9 non-zero: cols 1..9) */
-            double F[3][4], M[3][9];
-            double ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+            vd z = {0};
+            /* K_j = [[ae, F, 0], [0, -[ae]x, Mi]]: force part columns 0..3 (KF), moment part columns 1..9 (KM) */
+            vd KF[3][4], KM[3][9];
             for (int r = 0; r < 3; ++r) {
-                F[r][0] = ae[r];
-                for (int c = 0; c < 3; ++c) F[r][1 + c] = w[r] * w[c] - (r == c ? ww : 0.0);
+                KF[r][0] = b->ae[r];
+                for (int c = 0; c < 3; ++c) KF[r][1 + c] = b->F[3 * r + c];
+                for (int c = 0; c < 6; ++c) KM[r][3 + c] = b->Mi[6 * r + c];
             }
-            F[0][2] -= al[2]; F[0][3] += al[1]; F[1][1] += al[2]; F[1][3] -= al[0]; F[2][1] -= al[1]; F[2][2] += al[0];
-            M[0][0] = 0; M[0][1] = ae[2]; M[0][2] = -ae[1];
-            M[1][0] = -ae[2]; M[1][1] = 0; M[1][2] = ae[0];
-            M[2][0] = ae[1]; M[2][1] = -ae[0]; M[2][2] = 0;
-            /* L(alpha) + [w] L(w); L(x) rows: [x0 x1 0 x2 0 0], [0 x0 x1 0 x2 0], [0 0 0 x0 x1 x2] */
-            double La[3][6] = {{al[0], al[1], 0, al[2], 0, 0}, {0, al[0], al[1], 0, al[2], 0}, {0, 0, 0, al[0], al[1], al[2]}};
-            double Lw[3][6] = {{w[0], w[1], 0, w[2], 0, 0}, {0, w[0], w[1], 0, w[2], 0}, {0, 0, 0, w[0], w[1], w[2]}};
-            for (int c = 0; c < 6; ++c) {
-                M[0][3 + c] = La[0][c] + (w[1] * Lw[2][c] - w[2] * Lw[1][c]);
-                M[1][3 + c] = La[1][c] + (w[2] * Lw[0][c] - w[0] * Lw[2][c]);
-                M[2][3 + c] = La[2][c] + (w[0] * Lw[1][c] - w[1] * Lw[0][c]);
-            }
-            /* diagonal block */
-            double *D = Ok + 6 * j * ld + 10 * j;
+            const vd *e = b->ae;
+            KM[0][0] = z;     KM[0][1] = e[2];  KM[0][2] = -e[1];
+            KM[1][0] = -e[2]; KM[1][1] = z;     KM[1][2] = e[0];
+            KM[2][0] = e[1];  KM[2][1] = -e[0]; KM[2][2] = z;
+            vd X[6][10];
             for (int r = 0; r < 3; ++r) {
-                double *fr = D + r * ld, *mr = D + (3 + r) * ld;
-                fr[0] = F[r][0]; fr[1] = F[r][1]; fr[2] = F[r][2]; fr[3] = F[r][3];
-                for (int c = 4; c < 10; ++c) fr[c] = 0.0;
-                mr[0] = 0.0;
-                for (int c = 0; c < 9; ++c) mr[1 + c] = M[r][c];
+                for (int c = 0; c < 4; ++c) X[r][c] = KF[r][c];
+                for (int c = 4; c < 10; ++c) X[r][c] = z;
+                X[3 + r][0] = z;
+                for (int c = 0; c < 9; ++c) X[3 + r][1 + c] = KM[r][c];
             }
-            /* off-diagonal blocks i < j: composite (R, p) of frame j in frame i */
-            double R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, p[3] = {0, 0, 0};
-            for (int i = j - 1; i >= 0; --i) {
-                const double *Ri = B[i + 1].R, *pi = pos + 3 * (i + 1);
-                double Rn[9], pn[3];
-                for (int r = 0; r < 3; ++r)
-                    for (int c = 0; c < 3; ++c)
-                        Rn[3 * r + c] = Ri[3 * r] * R[c] + Ri[3 * r + 1] * R[3 + c] + Ri[3 * r + 2] * R[6 + c];
-                rmul(Ri, p, pn); pn[0] += pi[0]; pn[1] += pi[1]; pn[2] += pi[2];
-                memcpy(R, Rn, sizeof R); memcpy(p, pn, sizeof p);
-                double RF[3][4], RM[3][9];
-                for (int r = 0; r < 3; ++r) {
-                    for (int c = 0; c < 4; ++c) RF[r][c] = R[3 * r] * F[0][c] + R[3 * r + 1] * F[1][c] + R[3 * r + 2] * F[2][c];
-                    for (int c = 0; c < 9; ++c) RM[r][c] = R[3 * r] * M[0][c] + R[3 * r + 1] * M[1][c] + R[3 * r + 2] * M[2][c];
+            vd R[9] = {z + 1, z, z, z, z + 1, z, z, z, z + 1}, p[3] = {z, z, z};
+            for (int i = j; i >= 0; --i) {
+                if (i < j) { /* composite transform (R, p) of frame j in frame i, then X*_{i<-j} K_j */
+                    const vd *Ri = B[i + 1].R;
+                    const double *pi = pos + 3 * (i + 1);
+                    vd Rn[9], pn[3];
+                    for (int r = 0; r < 3; ++r) {
+                        for (int c = 0; c < 3; ++c)
+                            Rn[3 * r + c] = Ri[3 * r] * R[c] + Ri[3 * r + 1] * R[3 + c] + Ri[3 * r + 2] * R[6 + c];
+                        pn[r] = Ri[3 * r] * p[0] + Ri[3 * r + 1] * p[1] + Ri[3 * r + 2] * p[2] + pi[r];
+                    }
+                    memcpy(R, Rn, sizeof R);
+                    memcpy(p, pn, sizeof p);
+                    for (int r = 0; r < 3; ++r) {
+                        for (int c = 0; c < 4; ++c)
+                            X[r][c] = R[3 * r] * KF[0][c] + R[3 * r + 1] * KF[1][c] + R[3 * r + 2] * KF[2][c];
+                        for (int c = 0; c < 9; ++c)
+                            X[3 + r][1 + c] = R[3 * r] * KM[0][c] + R[3 * r + 1] * KM[1][c] + R[3 * r + 2] * KM[2][c];
+                        X[3 + r][0] = z;
+                    }
+                    for (int c = 0; c < 4; ++c) { /* moment += p x force */
+                        X[3][c] += p[1] * X[2][c] - p[2] * X[1][c];
+                        X[4][c] += p[2] * X[0][c] - p[0] * X[2][c];
+                        X[5][c] += p[0] * X[1][c] - p[1] * X[0][c];
+                    }
                 }
-                double *X = Ok + 6 * i * ld + 10 * j;
-                for (int r = 0; r < 3; ++r) {
-                    double *fr = X + r * ld;
-                    fr[0] = RF[r][0]; fr[1] = RF[r][1]; fr[2] = RF[r][2]; fr[3] = RF[r][3];
-                    for (int c = 4; c < 10; ++c) fr[c] = 0.0;
-                }
-                /* moment = R M + p x (R F) */
-                for (int c = 0; c < 10; ++c) {
-                    double f0 = c < 4 ? RF[0][c] : 0.0, f1 = c < 4 ? RF[1][c] : 0.0, f2 = c < 4 ? RF[2][c] : 0.0;
-                    double m0 = c > 0 ? RM[0][c - 1] : 0.0, m1 = c > 0 ? RM[1][c - 1] : 0.0, m2 = c > 0 ? RM[2][c - 1] : 0.0;
-                    X[3 * ld + c] = m0 + (p[1] * f2 - p[2] * f1);
-                    X[4 * ld + c] = m1 + (p[2] * f0 - p[0] * f2);
-                    X[5 * ld + c] = m2 + (p[0] * f1 - p[1] * f0);
+                for (int lane = 0; lane < m; ++lane) {
+                    double *dst = O + idx[lane] * size + 6 * i * ld + 10 * j;
+                    for (int r = 0; r < 6; ++r)
+                        for (int c = 0; c < 10; ++c) dst[r * ld + c] = X[r][c][lane];
                 }
             }
         }
-        put(O + k * size, Ok, size); /* the lower blocks of Ok stay zero from calloc */
     }
-#if defined(__SSE2__)
-    _mm_sfence();
-#endif
-    free(Ok);
     return 0;
 }
 """
@@ -271,29 +305,52 @@ def _compiler_id(cc: str) -> str:
     return out.splitlines()[0] if out else cc
 
 
+def _cpu_fingerprint() -> str:
+    """Model name and feature flags of this CPU (Linux), else what :mod:`platform` knows."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return platform.processor()
+    keep = [ln for ln in text.splitlines() if ln.split(":")[0].strip() in ("model name", "flags", "Features")]
+    return "\n".join(sorted(set(keep)))
+
+
+def _compile(cc: str, flags: tuple[str, ...], lib_path: Path) -> None:
+    folder = lib_path.parent
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
+        src = Path(tmp) / "tb_regressor.c"
+        src.write_text(C_SOURCE)
+        out = Path(tmp) / lib_path.name
+        proc = subprocess.run([cc, *flags, str(src), "-o", str(out)], capture_output=True, text=True, timeout=300)
+        if proc.returncode != 0:
+            raise RuntimeError(f"C compiler failed ({cc} {' '.join(flags)}): {proc.stderr.strip()[:2000]}")
+        os.replace(out, lib_path)  # atomic: concurrent builders never see a half-written library
+
+
 def _build() -> ctypes.CDLL:
+    """Compile (unless cached) and load the kernel; raises ``RuntimeError``/``OSError`` when that is impossible."""
     cc = _compiler()
     if cc is None:
         raise RuntimeError("no C compiler found ($CC, cc, gcc)")
-    key = hashlib.sha256(
-        "\0".join([C_SOURCE, *CFLAGS, _compiler_id(cc), platform.machine(), sys.platform]).encode()
-    ).hexdigest()[:16]
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     suffix = ".dll" if sys.platform == "win32" else ".so"
-    lib_path = folder / f"tb_regressor_{key}{suffix}"
-    if not lib_path.exists():
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            src = Path(tmp) / "tb_regressor.c"
-            src.write_text(C_SOURCE)
-            out = Path(tmp) / f"tb_regressor{suffix}"
-            proc = subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"], capture_output=True, text=True,
-                                  timeout=300)
-            if proc.returncode != 0:
-                raise RuntimeError(f"C compiler failed ({cc}): {proc.stderr.strip()[:2000]}")
-            os.replace(out, lib_path)  # atomic: concurrent builders never see a half-written library
+    ident = [C_SOURCE, _compiler_id(cc), platform.machine(), sys.platform, _cpu_fingerprint()]
+    errors = []
+    for flags in (NATIVE_FLAGS + CFLAGS, CFLAGS):
+        key = hashlib.sha256("\0".join([*ident, *flags]).encode()).hexdigest()[:16]
+        lib_path = folder / f"tb_regressor_{key}{suffix}"
+        if lib_path.exists():
+            break
+        try:
+            _compile(cc, flags, lib_path)
+            break
+        except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
+            errors.append(str(exc))
+    else:
+        raise RuntimeError("; ".join(errors))
     lib = ctypes.CDLL(str(lib_path))
-    common = [ctypes.c_int, ctypes.c_long, _DP, _DP, _DP, _DP, _DP, _DP, _DP]
+    common = [ctypes.c_int, ctypes.c_long, _DP, _DP, _DP, _DP, _DP, _DP, _DP, _DP]
     lib.tb_torque_regressor.argtypes = [*common, _DP, ctypes.c_long]
     lib.tb_torque_regressor.restype = ctypes.c_int
     lib.tb_observation_matrix.argtypes = [*common, _DP]
@@ -333,6 +390,13 @@ def _chain_arrays(chain) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     return arrs  # type: ignore[return-value]
 
 
+def _inputs(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
+    """cos q, sin q (numpy's vectorised ufuncs, cheaper than per-sample libm calls), qd, qdd: contiguous float64."""
+    q = np.asarray(q, dtype=np.float64)
+    return (np.ascontiguousarray(np.cos(q)), np.ascontiguousarray(np.sin(q)),
+            np.ascontiguousarray(qd, dtype=np.float64), np.ascontiguousarray(qdd, dtype=np.float64))
+
+
 def torque_regressor(lib: ctypes.CDLL, chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                      extra_cols: int = 0) -> np.ndarray:
     """Torque regressor (N, n, 10n + extra_cols) [columns in the units of the parameters]; extra columns uninitialised.
@@ -343,12 +407,12 @@ def torque_regressor(lib: ctypes.CDLL, chain, q: np.ndarray, qd: np.ndarray, qdd
     if n > MAX_JOINTS:
         raise ValueError(f"compiled regressor supports up to {MAX_JOINTS} joints, got {n}")
     rot, pos, axis, grav = _chain_arrays(chain)
-    q, qd, qdd = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, qd, qdd))
-    n_s = q.shape[0]
+    cq, sq, qd, qdd = _inputs(q, qd, qdd)
+    n_s = cq.shape[0]
     ld = 10 * n + extra_cols
     y = np.empty((n_s, n, ld))
-    rc = lib.tb_torque_regressor(n, n_s, _ptr(rot), _ptr(pos), _ptr(axis), _ptr(grav), _ptr(q), _ptr(qd),
-                                 _ptr(qdd), _ptr(y), ld)
+    rc = lib.tb_torque_regressor(n, n_s, _ptr(rot), _ptr(pos), _ptr(axis), _ptr(grav), _ptr(cq), _ptr(sq),
+                                 _ptr(qd), _ptr(qdd), _ptr(y), ld)
     if rc != 0:
         raise RuntimeError(f"tb_torque_regressor failed with code {rc}")
     return y
@@ -360,11 +424,11 @@ def observation_matrix(lib: ctypes.CDLL, chain, q: np.ndarray, qd: np.ndarray, q
     if n > MAX_JOINTS:
         raise ValueError(f"compiled regressor supports up to {MAX_JOINTS} joints, got {n}")
     rot, pos, axis, grav = _chain_arrays(chain)
-    q, qd, qdd = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, qd, qdd))
-    n_s = q.shape[0]
+    cq, sq, qd, qdd = _inputs(q, qd, qdd)
+    n_s = cq.shape[0]
     out = np.empty((n_s, 6 * n, 10 * n))
-    rc = lib.tb_observation_matrix(n, n_s, _ptr(rot), _ptr(pos), _ptr(axis), _ptr(grav), _ptr(q), _ptr(qd),
-                                   _ptr(qdd), _ptr(out))
+    rc = lib.tb_observation_matrix(n, n_s, _ptr(rot), _ptr(pos), _ptr(axis), _ptr(grav), _ptr(cq), _ptr(sq),
+                                   _ptr(qd), _ptr(qdd), _ptr(out))
     if rc != 0:
         raise RuntimeError(f"tb_observation_matrix failed with code {rc}")
     return out

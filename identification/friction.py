@@ -5,14 +5,10 @@ Every model gives the friction torque ``tau_f`` [Nm] of each joint as a function
 ``eps = coulomb_eps`` [rad/s] (default :data:`identification.regressor.DEFAULT_COULOMB_EPS`); ``eps = 0`` gives the
 exact sign.
 
-=================  ========================================================================  =========================
-name               friction torque per joint                                                  fitted
-=================  ========================================================================  =========================
-``none``           0                                                                          --
-``viscous_coulomb``  ``fv qd + fc sgn(qd) + fo``                                              jointly (linear columns)
-``cubic``          ``c0 sgn(qd) + c1 qd + c2 qd |qd| + c3 qd^3 + fo``                         jointly (linear columns)
-``stribeck``       ``(fc + (fs - fc) exp(-(|qd| / vs)^2)) sgn(qd) + fv qd + fo``              on the residual
-=================  ========================================================================  =========================
+* ``none``: 0.
+* ``viscous_coulomb``: ``fv qd + fc sgn(qd) + fo``; fitted jointly (linear columns).
+* ``cubic``: ``c0 sgn(qd) + c1 qd + c2 qd |qd| + c3 qd^3 + fo``; fitted jointly (linear columns).
+* ``stribeck``: ``(fc + (fs - fc) exp(-(|qd| / vs)^2)) sgn(qd) + fv qd + fo``; fitted on the residual.
 
 * **Jointly** (linear models): the friction terms are extra regressor columns appended after the ``10 n``
   inertial ones, per joint, in the order of :attr:`FrictionModel.kinds` (``[fv1, fc1, fo1, fv2, ...]``), and are
@@ -28,7 +24,8 @@ name               friction torque per joint                                    
   offset the other models carry. "Cubic friction model" in the benchmark = identified rigid body + this friction.
 
 Sign constraints used by the physically consistent (LMI) identification: Coulomb and viscous coefficients
-(``fc``, ``fv``, ``c0``, ``c1``, ``fs``) ``>= 0``; the offset ``fo`` and the curvature terms ``c2``, ``c3`` are free.
+(``fc``, ``fv``, ``c0``, ``c1``) ``>= 0``; the offset ``fo`` and the curvature terms ``c2``, ``c3`` are free. The
+Stribeck residual fit bounds ``fc, fs, fv >= 0`` and ``vs > 0``.
 """
 
 from __future__ import annotations

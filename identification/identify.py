@@ -25,17 +25,24 @@ Methods (:data:`METHODS`):
   ``(W_b^T Sigma^{-1} W_b)^{-1}``.
 * ``lmi``: standard parameters by semidefinite programming in cvxpy, solver Clarabel::
 
-      minimise  (1 / M) sum_j w_j^2 ||W_j theta - tau_j||^2  +  lambda ||theta - theta_prior||^2
+      minimise  sum_j w_j^2 ||W_j theta - tau_j||^2  +  lambda ||theta - theta_prior||^2
       s.t.      J_k(theta) - eps_pd I  PSD for every body k   (4x4 pseudo-inertia, Wensing, Kim, Slotine 2017)
                 Coulomb and viscous coefficients >= 0, rotor inertias >= 0   (offsets free)
 
-  ``M = N n`` (so the first term is the mean squared, weighted, torque residual in Nm^2) and ``lambda``
-  (``regularization``, default :data:`DEFAULT_REGULARIZATION` in Nm^2 per squared SI parameter unit) is small: it
-  decides only the directions the data cannot (the non-identifiable combinations of standard parameters), and
-  barely moves the identifiable ones. ``theta_prior`` defaults to the robot's own nominal inertial parameters,
-  zero friction and the robot's nominal rotor inertia. ``eps_pd`` (default 1e-6) keeps every body strictly
-  physical (mass > 0) despite solver tolerance. Without the regulariser the standard parameters come out absurd
-  (hundreds of kg) while the torque fit is unchanged: the base parameters are identifiable, the standard ones not.
+  The first term is the (weighted) sum of squared torque residuals over all ``M = N n`` rows [Nm^2 with unit
+  weights]; the second is a ridge (Gaussian prior, MAP) regulariser with ``lambda`` = ``regularization``
+  (default :data:`DEFAULT_REGULARIZATION`, in Nm^2 per squared SI parameter unit; with unit weights and torque
+  noise ``sigma`` it is a prior of standard deviation ``sigma / sqrt(lambda)`` on every parameter, e.g.
+  0.16 kg / kg m / kg m^2 for ``sigma = 0.5`` Nm). Because the data term grows with ``M`` and the prior does not,
+  the prior decides the directions the data cannot (the non-identifiable combinations of standard parameters) and
+  fades from the identifiable ones as data accumulates. The solver sees the problem divided by ``M`` (same
+  minimiser). The norm runs over the inertial parameters and rotor inertias only: friction coefficients are
+  identifiable and their prior (zero) says nothing, so they are not pulled. ``theta_prior`` defaults to the
+  robot's own nominal inertial parameters and nominal rotor inertia (its friction entries are unused).
+  ``eps_pd`` (default 1e-6) keeps every body strictly physical (mass > 0) despite solver tolerance.
+  Measured on the UR10e (48,768 samples): lambda from 1e-3 to 1e3 changes the validation RMSE by < 0.2 % while the
+  link masses move toward the URDF's; lambda = 0 fits the torques as well but gives link masses of 540 and 980 kg:
+  the base parameters are identifiable, the standard ones are not.
 
 Stribeck friction is nonlinear: the rigid body is identified with viscous + Coulomb + offset columns, the Stribeck
 curve is fitted per joint on the residual ``tau - Y theta_rb`` (:func:`identification.friction.fit_stribeck`), the
@@ -50,14 +57,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from identification.base import BaseParameters, base_parameters_of_regressor, random_states
 from identification.friction import FrictionModel, fit_stribeck, get_friction_model, stribeck_torque
 from identification.parameters import N_INERTIAL, min_pseudo_inertia_eigs, parameter_names
 from identification.regressor import DEFAULT_COULOMB_EPS, torque_regressor
 
-DEFAULT_REGULARIZATION = 1e-4  # lambda [Nm^2 per squared parameter unit], see the module docstring
+DEFAULT_REGULARIZATION = 10.0  # lambda [Nm^2 per squared parameter unit], see the module docstring
 DEFAULT_PD_MARGIN = 1e-6  # eps_pd: smallest allowed pseudo-inertia eigenvalue [kg m^2 / kg]
 DEFAULT_CHUNK = 4000  # samples per regressor chunk
 
@@ -151,7 +157,7 @@ class CompressedLS:
         """Fold a chunk: regressor ``y`` (N, n, p), torque ``tau`` (N, n)."""
         for j in range(self.n):
             a = np.vstack([self._r[j], np.column_stack([y[:, j, :], tau[:, j]])])
-            self._r[j] = scipy.linalg.qr(a, mode="r", check_finite=False)[0][: self.p + 1]
+            self._r[j] = np.linalg.qr(a, mode="r")[: self.p + 1]
         self.rows += y.shape[0]
 
     def factors(self, j: int) -> tuple[np.ndarray, np.ndarray, float]:
@@ -211,11 +217,21 @@ def accumulate(robot, layout: Layout, q, qd, qdd, tau, chunk: int = DEFAULT_CHUN
     return acc_out
 
 
-def structural_base(robot, layout: Layout, n_samples: int = 2000, seed: int = 0) -> BaseParameters:
-    """Base parameters of the full layout from random states within the robot's limits."""
-    q, qd, qdd = random_states(robot, n_samples, seed)
-    w = layout.regressor(robot, q, qd, qdd).reshape(-1, layout.p)
-    return base_parameters_of_regressor(w, layout.names())
+_BASE_CACHE: dict[tuple, BaseParameters] = {}
+
+
+def structural_base(robot, layout: Layout, n_samples: int = 1000, seed: int = 0) -> BaseParameters:
+    """Base parameters of the full layout from random states within the robot's limits (cached per kinematics)."""
+    from identification.regressor import chain_of
+
+    ch = chain_of(robot)
+    key = (ch.rot.tobytes(), ch.pos.tobytes(), ch.axis.tobytes(), ch.gravity.tobytes(), robot.q_min.tobytes(),
+           robot.q_max.tobytes(), robot.qd_max.tobytes(), robot.qdd_max.tobytes(), layout, n_samples, seed)
+    if key not in _BASE_CACHE:
+        q, qd, qdd = random_states(robot, n_samples, seed)
+        w = layout.regressor(robot, q, qd, qdd).reshape(-1, layout.p)
+        _BASE_CACHE[key] = base_parameters_of_regressor(w, layout.names())
+    return _BASE_CACHE[key]
 
 
 # --- result --------------------------------------------------------------------------------------------------------
@@ -406,7 +422,11 @@ def _lmi(acc: CompressedLS, base: BaseParameters, n: int, *, robot, layout: Layo
         cons.append(other[np.flatnonzero(nonneg)] >= 0)
     objective = cp.sum_squares(scale * (r_mat @ theta - c))
     if regularization > 0:
-        objective = objective + regularization * cp.sum_squares(theta - theta0)
+        # friction coefficients are identifiable and their prior (0) uninformative: they are not regularised
+        reg = np.ones(layout.p)
+        reg[layout.friction_slice] = 0.0
+        sel = np.flatnonzero(reg)
+        objective = objective + (regularization / m_rows) * cp.sum_squares(theta[sel] - theta0[sel])
     prob = cp.Problem(cp.Minimize(objective), cons)
     t0 = time.perf_counter()
     prob.solve(solver=cp.CLARABEL, verbose=verbose)
@@ -463,7 +483,10 @@ def identify(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndar
             acc = accumulate(robot, layout, q, qd, qdd, tau - stribeck_torque(qd, stribeck, coulomb_eps), chunk)
             res = METHODS[method](acc, base, n, **kw)
 
+    a_base, _ = acc.stacked(np.ones(n), cols=base.base_idx)
+    info = dict(res.get("info", {}))
+    info["cond_base_regressor"] = float(np.linalg.cond(a_base))  # cond of the stacked base regressor W_b
     model = IdentifiedModel(robot, method, friction, layout, base, res["theta_base"], res["theta_base_se"],
                             res["theta"], np.sqrt(res["rss"] / q.shape[0]), res["weights"], q.shape[0],
-                            stribeck=stribeck, info=dict(res.get("info", {})))
+                            stribeck=stribeck, info=info)
     return model

@@ -12,8 +12,15 @@ joint frame origin; gravity enters as a base acceleration ``+g`` along base ``z`
 * :func:`torque_regressor` (``n x 10n``): block row ``i`` of the observation matrix projected on joint axis ``i``;
   equal to ``pinocchio.computeJointTorqueRegressor``. Friction/drive columns are appended on request.
 
-Everything is evaluated for ``N`` samples at once with array operations over the sample axis (no Python loop
-over samples), which is what makes it faster per sample than calling Pinocchio once per sample.
+Everything is evaluated for ``N`` samples at once. :func:`torque_regressor` and :func:`observation_matrix` run a
+compiled C kernel (:mod:`identification._fast`, built with the system C compiler at first use and cached) that
+loops over the samples in SIMD lanes; it computes torque rows by carrying each joint axis forward into the body
+frames, ``Y_ij = (X_{j<-i} S_i)^T K_j``, instead of propagating full wrenches back. Where no C compiler exists
+(or ``TORQUEBENCH_NO_C=1``) numpy runs instead, with array operations over the sample axis and no Python loop over
+samples: the same axis-forward formulas with the sample axis last for the torque regressor (~10x slower than the
+kernel), the wrench-propagation reference below for the observation matrix (~5-10x slower). All give the same
+numbers to rounding (~1e-15 relative) and equal Pinocchio's; ``tests/test_regressor_fastpath.py`` holds them to
+1e-12 (the private ``_torque_regressor_numpy`` and ``_observation_matrix_numpy`` are the references).
 """
 
 from __future__ import annotations
@@ -208,11 +215,9 @@ def torque_regressor(robot, q, qd, qdd, friction: Sequence[str] = (),
     kinds = check_friction_kinds(friction) if friction else ()
     lib = _fast.kernel() if n <= _fast.MAX_JOINTS else None
     if lib is None:
-        y = _torque_regressor_numpy(chain, q, qd, qdd)
-        if kinds:
-            y = np.concatenate([y, friction_columns(qd, qdd, kinds, coulomb_eps)], axis=2)
-        return y
-    y = _fast.torque_regressor(lib, chain, q, qd, qdd, extra_cols=n * len(kinds))
+        y = _torque_regressor_numpy_fast(chain, q, qd, qdd, extra_cols=n * len(kinds))
+    else:
+        y = _fast.torque_regressor(lib, chain, q, qd, qdd, extra_cols=n * len(kinds))
     if kinds:
         y[:, :, N_INERTIAL * n :] = friction_columns(qd, qdd, kinds, coulomb_eps)
     return y
@@ -238,3 +243,101 @@ def project_on_axes(robot, obs: np.ndarray) -> np.ndarray:
 def stack(y: np.ndarray) -> np.ndarray:
     """(N, n, p) -> (N n, p): samples stacked, joints interleaved (sample 0 joints 1..n, sample 1, ...)."""
     return y.reshape(-1, y.shape[-1])
+
+
+# --- numpy fallback of the torque regressor: sample axis last, joint axes carried forward ---------------------------
+_CHUNK = 1024  # samples per block: keeps the (.., chunk) work arrays in cache
+
+
+def _skew3(v: np.ndarray) -> np.ndarray:
+    """(3,) -> (3, 3) cross-product matrix, ``_skew3(a) @ b = a x b``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over axis 0 of (3, ...) arrays (broadcasting the rest)."""
+    return np.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _rt(r: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``R^T x`` for R (3, 3, m) and x (3, m) or (3, k, m)."""
+    if x.ndim == 2:
+        return r[0] * x[0] + r[1] * x[1] + r[2] * x[2]
+    return r[0][:, None] * x[0] + r[1][:, None] * x[1] + r[2][:, None] * x[2]
+
+
+def _forward_t(chain: Chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[list, list]:
+    """Forward pass, sample axis last, for one block of m samples (inputs (m, n)).
+
+    Returns per body the rotation parent <- child (3, 3, m) and ``(ae, F, Mi)``: classical acceleration of the
+    origin incl. gravity (3, m) [m/s^2], and the non-trivial blocks of the body regressor ``K``:
+    ``F = [al]x + [w]x^2`` (3, 3, m) (force rows, first-moment columns) and ``Mi = L(al) + [w]x L(w)`` (3, 6, m)
+    (moment rows, inertia columns).
+    """
+    n, m = chain.n, q.shape[0]
+    c, s, qd, qdd = np.cos(q).T, np.sin(q).T, qd.T, qdd.T
+    w = np.zeros((3, m))
+    v = np.zeros((3, m))
+    al = np.zeros((3, m))
+    a = np.repeat(-chain.gravity[:, None], m, axis=1)
+    rots, bodies = [], []
+    for k in range(n):
+        ax, r0, p = chain.axis[k], chain.rot[k], chain.pos[k]
+        ra = r0 @ np.outer(ax, ax)  # R(q) = ra + cos(q) (r0 - ra) + sin(q) r0 [ax]x
+        r = ra[:, :, None] + (r0 - ra)[:, :, None] * c[k] + (r0 @ _skew3(ax))[:, :, None] * s[k]
+        sqd = ax[:, None] * qd[k]
+        p_x = _skew3(p)
+        w_new = _rt(r, w) + sqd
+        v_new = _rt(r, v - p_x @ w)  # w x p = -[p]x w
+        al_new = _rt(r, al) + ax[:, None] * qdd[k] + _cross(w_new, sqd)
+        a_new = _rt(r, a - p_x @ al) + _cross(v_new, sqd)
+        w, v, al, a = w_new, v_new, al_new, a_new
+        ae = a + _cross(w, v)  # classical acceleration of the origin (incl. gravity)
+        xx, yy, zz, xy, xz, yz = w[0] * w[0], w[1] * w[1], w[2] * w[2], w[0] * w[1], w[0] * w[2], w[1] * w[2]
+        f = np.stack([-(yy + zz), xy - al[2], xz + al[1],  # [al]x + [w]x^2, row-major
+                      xy + al[2], -(xx + zz), yz - al[0],
+                      xz - al[1], yz + al[0], -(xx + yy)]).reshape(3, 3, m)
+        mi = np.stack([al[0], al[1] - xz, -yz, al[2] + xy, yy - zz, yz,  # L(al) + [w]x L(w), row-major 3x6
+                       xz, al[0] + yz, al[1], zz - xx, al[2] - xy, -xz,
+                       -xy, xx - yy, xy, al[0] - yz, al[1] + xz, al[2]]).reshape(3, 6, m)
+        rots.append(r)
+        bodies.append((ae, f, mi))
+    return rots, bodies
+
+
+def _torque_block(chain: Chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """Inertial torque regressor, transposed: (n, 10n, m) for one block of m samples (inputs (m, n))."""
+    n, m = chain.n, q.shape[0]
+    rots, bodies = _forward_t(chain, q, qd, qdd)
+    yt = np.zeros((n, N_INERTIAL * n, m))
+    lin = np.zeros((3, 0, m))
+    ang = np.zeros((3, 0, m))
+    for j in range(n):
+        if j:  # carry the axes of joints 0..j-1 from frame j-1 into frame j
+            t = lin - np.tensordot(_skew3(chain.pos[j]), ang, axes=(1, 0))  # lin + ang x p
+            lin, ang = _rt(rots[j], t), _rt(rots[j], ang)
+        lin = np.concatenate([lin, np.zeros((3, 1, m))], axis=1)
+        ang = np.concatenate([ang, np.broadcast_to(chain.axis[j][:, None, None], (3, 1, m))], axis=1)
+        ae, f, mi = bodies[j]
+        col = N_INERTIAL * j
+        yt[: j + 1, col] = (lin * ae[:, None]).sum(0)
+        yt[: j + 1, col + 1 : col + 4] = ((f[:, :, None] * lin[:, None]).sum(0)
+                                          + _cross(ae[:, None], ang)).transpose(1, 0, 2)
+        yt[: j + 1, col + 4 : col + 10] = (mi[:, :, None] * ang[:, None]).sum(0).transpose(1, 0, 2)
+    return yt
+
+
+def _torque_regressor_numpy_fast(chain: Chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                                 extra_cols: int = 0) -> np.ndarray:
+    """Fallback of :func:`torque_regressor` without a compiler: (N, n, 10n + extra_cols), extra columns zero.
+
+    Same formulas as the compiled kernel (``Y_ij = (X_{j<-i} S_i)^T K_j``), in numpy with the sample axis last,
+    in blocks of :data:`_CHUNK` samples.
+    """
+    n = chain.n
+    y = np.zeros((q.shape[0], n, N_INERTIAL * n + extra_cols))
+    for k0 in range(0, q.shape[0], _CHUNK):
+        sl = slice(k0, k0 + _CHUNK)
+        y[sl, :, : N_INERTIAL * n] = _torque_block(chain, q[sl], qd[sl], qdd[sl]).transpose(2, 0, 1)
+    return y
+

@@ -22,12 +22,16 @@ stays sparse; this changes results by ~1e-17 relative, far below the 1e-10 agree
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from identification.parameters import N_INERTIAL, check_friction_kinds
 from identification.regressor import DEFAULT_COULOMB_EPS, Chain, chain_of
+
+if TYPE_CHECKING:
+    from identification.robot import RobotModel
 
 _ZERO_TOL = 1e-14
 
@@ -38,7 +42,7 @@ def _clean(x: np.ndarray) -> np.ndarray:
     return x
 
 
-def _as_chain(robot_or_chain) -> Chain:
+def _as_chain(robot_or_chain: RobotModel | Chain) -> Chain:
     return robot_or_chain if isinstance(robot_or_chain, Chain) else chain_of(robot_or_chain)
 
 
@@ -117,7 +121,7 @@ def _check_symbols(q, qd, qdd, n: int) -> None:
             raise ValueError(f"{name} must be an SX column of shape ({n}, 1), got {x.shape}")
 
 
-def observation_matrix_sx(robot_or_chain, q: ca.SX, qd: ca.SX, qdd: ca.SX) -> ca.SX:
+def observation_matrix_sx(robot_or_chain: RobotModel | Chain, q: ca.SX, qd: ca.SX, qdd: ca.SX) -> ca.SX:
     """Observation matrix (6n x 10n) of the paper's Eq. (11) as an SX expression of the SX columns ``q, qd, qdd``."""
     chain = _as_chain(robot_or_chain)
     n = chain.n
@@ -149,8 +153,8 @@ def friction_columns_sx(qd: ca.SX, qdd: ca.SX, kinds: Sequence[str] = ("fv", "fc
     return out
 
 
-def torque_regressor_sx(robot_or_chain, q: ca.SX, qd: ca.SX, qdd: ca.SX, friction: Sequence[str] = (),
-                        coulomb_eps: float = DEFAULT_COULOMB_EPS) -> ca.SX:
+def torque_regressor_sx(robot_or_chain: RobotModel | Chain, q: ca.SX, qd: ca.SX, qdd: ca.SX,
+                        friction: Sequence[str] = (), coulomb_eps: float = DEFAULT_COULOMB_EPS) -> ca.SX:
     """Joint-torque regressor (n x 10n [+ n len(friction)]) as an SX expression: ``Y @ theta = tau`` [Nm]."""
     chain = _as_chain(robot_or_chain)
     n = chain.n
@@ -167,8 +171,9 @@ def _symbols(n: int) -> tuple[ca.SX, ca.SX, ca.SX]:
     return ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
 
 
-def torque_regressor_function(robot, friction: Sequence[str] = (), coulomb_eps: float = DEFAULT_COULOMB_EPS,
-                              columns: Sequence[int] | None = None, name: str = "torque_regressor") -> ca.Function:
+def torque_regressor_function(robot: RobotModel | Chain, friction: Sequence[str] = (),
+                              coulomb_eps: float = DEFAULT_COULOMB_EPS, columns: Sequence[int] | None = None,
+                              name: str = "torque_regressor") -> ca.Function:
     """``casadi.Function`` ``(q, qd, qdd) -> Y`` with ``Y`` (n x p) the joint-torque regressor.
 
     ``columns`` (optional) keeps only those parameter columns, e.g. ``BaseParameters.base_idx`` for the base
@@ -182,7 +187,7 @@ def torque_regressor_function(robot, friction: Sequence[str] = (), coulomb_eps: 
     return ca.Function(name, [q, qd, qdd], [y], ["q", "qd", "qdd"], ["Y"])
 
 
-def observation_matrix_function(robot, name: str = "observation_matrix") -> ca.Function:
+def observation_matrix_function(robot: RobotModel | Chain, name: str = "observation_matrix") -> ca.Function:
     """``casadi.Function`` ``(q, qd, qdd) -> H`` with ``H`` (6n x 10n) the stacked joint-wrench matrix."""
     chain = _as_chain(robot)
     q, qd, qdd = _symbols(chain.n)

@@ -67,6 +67,26 @@ class Standardizer:
         std = flat.std(axis=0)
         return cls(flat.mean(axis=0), np.where(std > 1e-12, std, 1.0))
 
+    @classmethod
+    def fit_windows(cls, x: np.ndarray, idx: np.ndarray | None = None, chunk: int = 16384) -> Standardizer:
+        """Per-feature statistics over all rows of the windows ``x[idx]`` (B, W, F), in chunks (no full copy)."""
+        n = x.shape[0] if idx is None else idx.size
+        s1 = np.zeros(x.shape[-1])
+        s2 = np.zeros(x.shape[-1])
+        shift = None  # sums of (x - shift) avoid the cancellation of E[x^2] - E[x]^2 when |mean| >> std
+        for s in range(0, n, chunk):
+            c = np.asarray(x[s:s + chunk] if idx is None else x[idx[s:s + chunk]], dtype=np.float64)
+            c = c.reshape(-1, x.shape[-1])
+            if shift is None:
+                shift = c.mean(axis=0)
+            c = c - shift
+            s1 += c.sum(axis=0)
+            s2 += np.square(c).sum(axis=0)
+        m = n * x.shape[1]
+        d = s1 / m
+        std = np.sqrt(np.maximum(s2 / m - d ** 2, 0.0))
+        return cls(shift + d, np.where(std > 1e-12, std, 1.0))
+
     def transform(self, a: np.ndarray) -> np.ndarray:
         return (np.asarray(a, dtype=np.float64) - self.mean) / self.std
 
@@ -74,14 +94,18 @@ class Standardizer:
         return np.asarray(a, dtype=np.float64) * self.std + self.mean
 
 
-def to_channels_first(x: np.ndarray, scaler: Standardizer) -> torch.Tensor:
-    """Standardised float32 tensor ``(B, F, W)`` (contiguous) from windows ``(B, W, F)``; chunked to bound memory."""
-    b, w, f = x.shape
-    out = torch.empty((b, f, w), dtype=torch.float32)
+def to_channels_first(x: np.ndarray, scaler: Standardizer, idx: np.ndarray | None = None,
+                      chunk: int = 16384) -> torch.Tensor:
+    """Standardised float32 tensor ``(B, F, W)`` (contiguous) of the windows ``x[idx]`` (``x``: (N, W, F), may
+    be a strided view), built chunk by chunk so no float64 copy of all windows is made."""
+    n = x.shape[0] if idx is None else idx.size
+    _, w, f = x.shape
+    out = torch.empty((n, f, w), dtype=torch.float32)
     mean, std = scaler.mean.astype(np.float32), scaler.std.astype(np.float32)
-    for s in range(0, b, 65536):
-        chunk = (np.asarray(x[s:s + 65536], dtype=np.float32) - mean) / std
-        out[s:s + chunk.shape[0]] = torch.from_numpy(np.ascontiguousarray(chunk.transpose(0, 2, 1)))
+    for s in range(0, n, chunk):
+        c = x[s:s + chunk] if idx is None else x[idx[s:s + chunk]]
+        c = (np.asarray(c, dtype=np.float32) - mean) / std
+        out[s:s + c.shape[0]] = torch.from_numpy(np.ascontiguousarray(c.transpose(0, 2, 1)))
     return out
 
 
@@ -234,17 +258,17 @@ class NetworkPredictor(Predictor):
         self.n_features_ = int(train.x.shape[2])
         self._fit_offset_model(train)
         off = self._offset(train)
-        x_tr = train.x[idx_train]
-        self.x_scaler_ = Standardizer.fit(x_tr)
-        self.y_scaler_ = Standardizer.fit(train.y[idx_train] - off[idx_train])
-        xt = to_channels_first(x_tr, self.x_scaler_)
-        yt = torch.from_numpy(self.y_scaler_.transform(train.y[idx_train] - off[idx_train]).astype(np.float32))
+        target = np.asarray(train.y, dtype=np.float64) - off
+        self.x_scaler_ = Standardizer.fit_windows(train.x, idx_train)
+        self.y_scaler_ = Standardizer.fit(target[idx_train])
+        xt = to_channels_first(train.x, self.x_scaler_, idx_train)
+        yt = torch.from_numpy(self.y_scaler_.transform(target[idx_train]).astype(np.float32))
         if val is not None:
             xv = to_channels_first(val.x, self.x_scaler_)
             yv = torch.from_numpy(self.y_scaler_.transform(val.y - self._offset(val)).astype(np.float32))
         elif idx_val.size:
-            xv = to_channels_first(train.x[idx_val], self.x_scaler_)
-            yv = torch.from_numpy(self.y_scaler_.transform(train.y[idx_val] - off[idx_val]).astype(np.float32))
+            xv = to_channels_first(train.x, self.x_scaler_, idx_val)
+            yv = torch.from_numpy(self.y_scaler_.transform(target[idx_val]).astype(np.float32))
         else:
             xv = yv = None
         torch.manual_seed(self.seed)
@@ -257,7 +281,7 @@ class NetworkPredictor(Predictor):
 
     def predict_standardised(self, ws: WindowSet, chunk: int = 8192) -> np.ndarray:
         """Raw network output (standardised target units) ``(B, n)``."""
-        self._check(ws, need_tau_last=self._needs_tau_last(ws.task))
+        self._check(ws, need_tau_last=self._needs_tau_last(getattr(ws, "task", None)))
         self.module_.eval()
         out = np.empty((len(ws), self.n_joints_), dtype=np.float32)
         with torch.inference_mode():

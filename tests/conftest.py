@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+
+# BLAS threads on a shared 2-core machine make small QR/LS problems 5-30x slower: one thread in tests.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from pathlib import Path
 
 import numpy as np

@@ -57,7 +57,13 @@ class RepairReport:
         if not self.dropped_rows:
             return f"{self.file}: no defects"
         lines = [f"{self.file}: dropped {len(self.dropped_rows)} row(s): {self.dropped_rows}"]
-        lines += [f"  {d}" for d in self.defects]
+        by_row: dict[int, list[Defect]] = {}
+        for d in self.defects:
+            by_row.setdefault(d.row, []).append(d)
+        for row in self.dropped_rows:
+            ds = by_row[row]
+            more = f" (+{len(ds) - 1} more in this row)" if len(ds) > 1 else ""
+            lines.append(f"  row {row}, field {ds[0].field!r} = {ds[0].value}: {ds[0].reason}{more}")
         return "\n".join(lines)
 
 

@@ -173,10 +173,18 @@ def summary(clips: Sequence[Clip], reports: Sequence[RepairReport]) -> str:
     for fo in folders:
         sub = [c for c in clips if c.meta.extra.get("folder", "") == fo]
         lines.append(describe_clips(sub, f"{fo}"))
+    rest = [c for c in clips if np.abs(c.qd).max() < 0.01 and len(c) > 100]
+    if rest:
+        std = np.median([np.std(c.tau - np.median(c.tau, axis=0), axis=0) for c in rest], axis=0)
+        lines.append(f"torque noise std at rest (median over {len(rest)} still clips) [Nm]: "
+                     + " ".join(f"{x:.3f}" for x in std))
     est = controller_gains(clips)
     lines.append("controller gains tau_des/i_des at rest [Nm/A]: " + " ".join(f"{x:.3f}" for x in est)
                  + "   (drvGains " + " ".join(f"{x:.4g}" for x in UR10E_DRIVE_GAINS) + ")")
-    lines.append("ratio to drvGains: " + " ".join(f"{x:.3f}" for x in est / UR10E_DRIVE_GAINS))
+    lines.append("ratio to drvGains: " + " ".join(f"{x:.3f}" for x in est / UR10E_DRIVE_GAINS)
+                 + "   (joints 1, 5, 6 carry ~no static load: their ratio is meaningless)")
+    lines.append("alternative gain set UR10E_CONTROLLER_GAINS [Nm/A]: " + " ".join(f"{x:.4g}" for x in
+                                                                                UR10E_CONTROLLER_GAINS))
     lines.append("input defects:")
     n_def = 0
     for rep in reports:

@@ -1,0 +1,121 @@
+"""The paper's three sets (Section III), 80/20 train/validation without leakage, and the matching test clips.
+
+Set rules on clip metadata (speed as % of joint maximum velocity, payload in kg):
+
+* ``low_speed_multi_load``: speed <= 20 %, 0 <= payload <= 4 kg (paper Table III);
+* ``multi_speed_low_load``: speed <= 70 %, payload <= 0.8 kg (Table IV);
+* ``multi_speed_high_load``: speed <= 70 %, 3.6 <= payload <= 4.1 kg (Table V).
+
+Selection is deterministic: the eligible clips of a role, sorted by the quantity the set varies (payload for the
+low-speed set, speed for the multi-speed sets; ties by name), and ``n`` evenly spaced picks (``np.linspace``), so the
+15 clips span the set's range. Validation (20 %):
+
+* ``by="clip"``: every 5th picked training clip (the 3rd, 8th, 13th of 15) is a validation clip;
+* ``by="block"``: the last 20 % of every training clip is a validation sub-clip. Windows are built per (sub-)clip,
+  so no window spans the boundary and no sample is in both.
+
+Either way the split is of *raw* clips; preprocessing happens afterwards, per (sub-)clip, so the zero-phase filter
+cannot carry validation samples into training samples either.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from benchmark.data.schema import Clip
+
+#: name -> (max speed %, min payload kg, max payload kg, paper table)
+SETS: dict[str, tuple[float, float, float, str]] = {
+    "low_speed_multi_load": (20.0, 0.0, 4.0, "III"),
+    "multi_speed_low_load": (70.0, 0.0, 0.8, "IV"),
+    "multi_speed_high_load": (70.0, 3.6, 4.1, "V"),
+}
+VAL_MODES = ("clip", "block")
+TOL = 1e-9
+
+
+def in_set(clip: Clip, name: str) -> bool:
+    """Does ``clip`` satisfy the rule of set ``name``? Clips without speed or payload never do."""
+    if name not in SETS:
+        raise ValueError(f"unknown set {name!r}; expected one of {list(SETS)}")
+    vmax, mlo, mhi, _ = SETS[name]
+    s, m = clip.meta.speed_pct, clip.meta.payload_kg
+    if s is None or m is None:
+        return False
+    return (0.0 <= s <= vmax + TOL) and (mlo - TOL <= m <= mhi + TOL)
+
+
+def select(clips: Sequence[Clip], name: str, role: str, n: int | None = 15) -> list[Clip]:
+    """Deterministic pick of ``n`` clips of ``role`` in set ``name`` (all eligible ones if ``n`` is None)."""
+    eligible = [c for c in clips if c.meta.role == role and in_set(c, name)]
+    key = (lambda c: (c.meta.payload_kg, c.meta.name)) if name == "low_speed_multi_load" else (
+        lambda c: (c.meta.speed_pct, c.meta.name))
+    eligible.sort(key=key)
+    if n is None or n >= len(eligible):
+        if n is not None and len(eligible) < n:
+            raise ValueError(f"set {name}: only {len(eligible)} eligible {role} clips, {n} asked for")
+        return eligible
+    idx = np.unique(np.round(np.linspace(0, len(eligible) - 1, n)).astype(int))
+    return [eligible[i] for i in idx]
+
+
+def slice_clip(clip: Clip, start: int, stop: int, suffix: str) -> Clip:
+    """Rows ``start:stop`` of a clip (copies), named ``<name><suffix>``; metadata records the origin."""
+    sl = slice(start, stop)
+    meta = replace(clip.meta, name=clip.meta.name + suffix,
+                   extra={**clip.meta.extra, "parent": clip.meta.name, "rows": [int(start), int(stop)]})
+    return Clip(t=clip.t[sl].copy(), q=clip.q[sl].copy(), qd=clip.qd[sl].copy(), meta=meta,
+                current=None if clip.current is None else clip.current[sl].copy(),
+                tau=None if clip.tau is None else clip.tau[sl].copy(),
+                extra={k: v[sl].copy() for k, v in clip.extra.items()})
+
+
+@dataclass
+class Split:
+    """One of the paper's sets: raw training, validation and test clips."""
+
+    name: str
+    train: list[Clip]
+    val: list[Clip]
+    test: list[Clip]
+    val_mode: str
+    rule: str = ""
+    picked_train: list[str] = field(default_factory=list)  # names of the 15 selected training clips
+
+    def describe(self) -> str:
+        return (f"{self.name} ({self.rule}): {len(self.picked_train)} training clips -> {len(self.train)} train / "
+                f"{len(self.val)} validation ({self.val_mode}), {len(self.test)} test")
+
+
+def paper_split(clips: Sequence[Clip], name: str, n_train: int = 15, n_test: int | None = 15,
+                val_frac: float = 0.2, by: str = "clip") -> Split:
+    """The set ``name``: ``n_train`` training clips split 80/20 ``by`` clip or block, ``n_test`` test clips."""
+    if by not in VAL_MODES:
+        raise ValueError(f"unknown validation mode {by!r}; expected one of {VAL_MODES}")
+    if not 0 < val_frac < 1:
+        raise ValueError(f"val_frac must be in (0, 1), got {val_frac}")
+    picked = select(clips, name, "train", n_train)
+    test = select(clips, name, "test", n_test)
+    if by == "clip":
+        step = max(2, int(round(1.0 / val_frac)))
+        val_idx = set(range(step // 2, len(picked), step)) or {len(picked) - 1}
+        train = [c for i, c in enumerate(picked) if i not in val_idx]
+        val = [c for i, c in enumerate(picked) if i in val_idx]
+    else:
+        train, val = [], []
+        for c in picked:
+            cut = int(round(len(c) * (1.0 - val_frac)))
+            train.append(slice_clip(c, 0, cut, "#train"))
+            val.append(slice_clip(c, cut, len(c), "#val"))
+    vmax, mlo, mhi, table = SETS[name]
+    rule = f"Table {table}: speed <= {vmax:g} %, payload {mlo:g}-{mhi:g} kg"
+    return Split(name=name, train=train, val=val, test=test, val_mode=by, rule=rule,
+                 picked_train=[c.meta.name for c in picked])
+
+
+def paper_splits(clips: Sequence[Clip], **kw) -> dict[str, Split]:
+    """All three sets."""
+    return {name: paper_split(clips, name, **kw) for name in SETS}

@@ -1,0 +1,221 @@
+"""``make bench`` / ``python -m benchmark.perf``: per-sample cost of the regressors against the naive baseline.
+
+Measured in one run, on the same random states (CURA6 with a payload, and the UR10e when its URDF is present):
+
+* (a) a Python loop of ``pinocchio.computeJointTorqueRegressor`` writing into an (N, n, 10n) array (the naive
+  baseline of issue 2);
+* (b) the batched :func:`identification.regressor.torque_regressor` (N, n, 10n);
+* (c) the batched :func:`identification.regressor.observation_matrix` (N, 6n, 10n), 36x60 for six joints;
+* (d) a Python loop of ``pinocchio.rnea`` (for scale);
+* (b0) / (c0) the numpy fallback of (b) / (c) (what runs where no C compiler exists), on fewer samples;
+* (mem) the cost of allocating and writing an output array of the size of (b) and (c) (``np.empty`` + fill): a
+  floor no implementation can beat, and the reason the (c)/(b) ratio cannot fall much below the ratio of their
+  output sizes (6x more bytes for the 36x60 matrix).
+
+All cases run interleaved, ``--repeats`` times; the table gives median and minimum [us/sample], and ratios are the
+median over repeats of the ratio within the same repeat (the machine is shared and noisy). Targets (issue 2):
+a/b >= 4 and c/b <= 3.
+
+Then, if the module ``learners.bench`` exists and has ``main()``, its benchmark runs in a separate section.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import importlib
+import os
+import sys
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from identification import _fast
+from identification import regressor as reg
+from identification.robot import RobotModel, cura6, from_urdf
+
+REPO = Path(__file__).resolve().parents[1]
+UR10E_URDF = REPO.parent / "shared" / "data" / "ur10e" / "ur10e.urdf"
+TARGET_LOOP_OVER_BATCHED = 4.0  # a/b >= 4
+TARGET_OBS_OVER_TORQUE = 3.0  # c/b <= 3
+
+
+@contextmanager
+def numpy_only():
+    """Temporarily disable the compiled kernel (``TORQUEBENCH_NO_C=1``)."""
+    old = os.environ.get("TORQUEBENCH_NO_C")
+    os.environ["TORQUEBENCH_NO_C"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["TORQUEBENCH_NO_C"]
+        else:
+            os.environ["TORQUEBENCH_NO_C"] = old
+
+
+def random_states(robot: RobotModel, n_samples: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Uniform random states within the joint limits: q [rad] (clipped to +-pi), qd [rad/s], qdd [rad/s^2]."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.maximum(robot.q_min, -np.pi), np.minimum(robot.q_max, np.pi)
+    q = rng.uniform(lo, hi, (n_samples, robot.n))
+    qd = rng.uniform(-robot.qd_max, robot.qd_max, (n_samples, robot.n))
+    qdd = rng.uniform(-robot.qdd_max, robot.qdd_max, (n_samples, robot.n))
+    return q, qd, qdd
+
+
+def cases(robot: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, n_fallback: int
+          ) -> dict[str, tuple[Callable[[], object], int]]:
+    """Name -> (callable, number of samples it processes)."""
+    model = robot.model
+    data = model.createData()
+    n, p = robot.n, 10 * robot.n
+    n_s = q.shape[0]
+
+    def pin_loop() -> np.ndarray:
+        out = np.empty((n_s, n, p))
+        for k in range(n_s):
+            out[k] = pin.computeJointTorqueRegressor(model, data, q[k], qd[k], qdd[k])
+        return out
+
+    def rnea_loop() -> np.ndarray:
+        out = np.empty((n_s, n))
+        for k in range(n_s):
+            out[k] = pin.rnea(model, data, q[k], qd[k], qdd[k])
+        return out
+
+    def fill(shape: tuple[int, ...]) -> Callable[[], np.ndarray]:
+        def run() -> np.ndarray:
+            out = np.empty(shape)
+            out.fill(1.0)
+            return out
+        return run
+
+    qf, qdf, qddf = q[:n_fallback], qd[:n_fallback], qdd[:n_fallback]
+
+    def torque_numpy() -> np.ndarray:
+        with numpy_only():
+            return reg.torque_regressor(robot, qf, qdf, qddf)
+
+    def obs_numpy() -> np.ndarray:
+        with numpy_only():
+            return reg.observation_matrix(robot, qf, qdf, qddf)
+
+    return {
+        "a": (pin_loop, n_s),
+        "b": (lambda: reg.torque_regressor(robot, q, qd, qdd), n_s),
+        "c": (lambda: reg.observation_matrix(robot, q, qd, qdd), n_s),
+        "d": (rnea_loop, n_s),
+        "b0": (torque_numpy, n_fallback),
+        "c0": (obs_numpy, n_fallback),
+        "mem_b": (fill((n_s, n, p)), n_s),
+        "mem_c": (fill((n_s, 6 * n, p)), n_s),
+    }
+
+
+LABELS = {
+    "a": "(a) loop of pin.computeJointTorqueRegressor",
+    "b": "(b) batched torque_regressor",
+    "c": "(c) batched observation_matrix",
+    "d": "(d) loop of pin.rnea",
+    "b0": "(b0) torque_regressor, numpy fallback",
+    "c0": "(c0) observation_matrix, numpy fallback",
+    "mem_b": "(mem) empty+fill, size of (b)",
+    "mem_c": "(mem) empty+fill, size of (c)",
+}
+
+
+def measure(robot: RobotModel, n_samples: int, repeats: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Per-sample times [us], shape (repeats,), per case; all cases interleaved within each repeat."""
+    q, qd, qdd = random_states(robot, n_samples, seed)
+    table = cases(robot, q, qd, qdd, n_fallback=max(1, min(n_samples, 2000)))
+    for fn, _ in table.values():  # warm-up: builds the kernel, touches the code paths
+        fn()
+    times = {name: np.empty(repeats) for name in table}
+    for r in range(repeats):
+        for name, (fn, count) in table.items():
+            gc.collect()
+            t0 = time.perf_counter()
+            out = fn()
+            times[name][r] = (time.perf_counter() - t0) / count * 1e6
+            del out
+    return times
+
+
+def report(name: str, robot: RobotModel, times: dict[str, np.ndarray], n_samples: int) -> list[str]:
+    n = robot.n
+    lines = [f"--- {name}: n = {n} joints, N = {n_samples} states, {len(times['a'])} repeats "
+             f"(obs {6 * n}x{10 * n}) ---",
+             f"{'case':<46} {'median':>9} {'min':>9}  [us/sample]"]
+    for key, label in LABELS.items():
+        lines.append(f"{label:<46} {np.median(times[key]):9.3f} {np.min(times[key]):9.3f}")
+
+    def ratio(x: str, y: str) -> float:
+        return float(np.median(times[x] / times[y]))
+
+    ab, cb = ratio("a", "b"), ratio("c", "b")
+    ok_ab = "met" if ab >= TARGET_LOOP_OVER_BATCHED else "NOT met"
+    ok_cb = "met" if cb <= TARGET_OBS_OVER_TORQUE else "NOT met"
+    lines += [
+        f"a/b  naive loop / batched torque regressor   = {ab:6.2f}   (target >= {TARGET_LOOP_OVER_BATCHED:g}: {ok_ab})",
+        f"c/b  batched 36x60 / batched torque regressor = {cb:6.2f}   (target <= {TARGET_OBS_OVER_TORQUE:g}: {ok_cb})",
+        f"     output-memory floor ratio mem(c)/mem(b)  = {ratio('mem_c', 'mem_b'):6.2f}   "
+        f"(c over its floor: {ratio('c', 'mem_c'):.2f}x, b over its floor: {ratio('b', 'mem_b'):.2f}x)",
+        f"a/d  regressor loop / rnea loop               = {ratio('a', 'd'):6.2f}",
+        f"b0/b numpy fallback / compiled torque         = {ratio('b0', 'b'):6.2f}",
+    ]
+    return lines
+
+
+def regressor_section(n_samples: int, repeats: int) -> None:
+    lib = _fast.kernel()
+    backend = (f"compiled C kernel (cache: {_fast.cache_dir()})" if lib is not None
+               else f"numpy fallback ({_fast.unavailable_reason()})")
+    print("== regressor cost per sample ==")
+    print(f"backend of (b), (c): {backend}; numpy {np.__version__}, pinocchio {pin.__version__}")
+    robots: list[tuple[str, RobotModel]] = [("CURA6 + 2 kg payload", cura6(payload=2.0))]
+    if UR10E_URDF.is_file():
+        robots.append(("UR10e (URDF)", from_urdf(UR10E_URDF)))
+    else:
+        print(f"(UR10e skipped: {UR10E_URDF} not found)")
+    for name, robot in robots:
+        times = measure(robot, n_samples, repeats)
+        print("\n".join(report(name, robot, times, n_samples)))
+        print()
+
+
+def learners_section() -> None:
+    print("== learners ==")
+    try:
+        mod = importlib.import_module("learners.bench")
+    except ImportError as exc:
+        print(f"(learners.bench not available: {exc})")
+        return
+    main = getattr(mod, "main", None)
+    if main is None:
+        print("(learners.bench has no main())")
+        return
+    main()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmark.perf", description=__doc__.splitlines()[0])
+    ap.add_argument("--only", choices=["regressor", "learners"], default=None, help="run one section only")
+    ap.add_argument("-n", "--samples", type=int, default=10000, help="random states per robot (default 10000)")
+    ap.add_argument("--repeats", type=int, default=7, help="timed repeats per case (default 7)")
+    args = ap.parse_args(argv)
+    if args.samples < 1 or args.repeats < 1:
+        ap.error("--samples and --repeats must be >= 1")
+    if args.only in (None, "regressor"):
+        regressor_section(args.samples, args.repeats)
+    if args.only in (None, "learners"):
+        learners_section()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,237 @@
+"""UR10e identification chain on the real data (MEASURED, not simulated): identify, validate, payload.
+
+``python -m benchmark identify-ur10e [--root DIR] [--gains all|drvGains|controller] [--filter zero_phase|causal]
+[--json PATH] [--urdf PATH] [--no-payload]``
+
+* Data: ``<repo>/../shared/data/ur10e`` (or ``--root`` / ``$TORQUEBENCH_UR10E``), read by
+  :func:`benchmark.data.ur10e.load_ur10e_csv_report` with ``repair=True``: corrupted and truncated rows are dropped
+  and every dropped row is printed with its file, row and field (never used, never dropped silently).
+* Identification: every *unloaded* excitation run of ``identification_data/`` (runs with a payload, or with an
+  unknown one, are left out: ``load_2600``, ``20_01_31-load``, ``...Load``), all samples concatenated.
+* Validation: ``validation_data/ur-20_01_17-ptp_10_points.csv``, a point-to-point trajectory never used for fitting.
+* Torque = drive gain x motor current. Both gain sets of PROVENANCE.md (``drvGains`` and ``controller``, the
+  controller's own ``tau_des / i_des``, see :mod:`benchmark.data.ur10e`) are used: one validation table per set
+  (identification redone with that set; ``--gains`` picks one), and the payload is estimated with each.
+* Velocity: the logged feedback velocity, unfiltered. Acceleration: :func:`benchmark.data.preprocess.acceleration`,
+  2nd-order Butterworth low-pass of the velocity at 2 Hz on a uniform grid at the median 10 ms step, run
+  forward-backward (``zero_phase``, default here: identification is offline, causality does not matter), then
+  central difference with the real time stamps (the paper's preprocessing).
+* Models: rigid body from ``ur10e.urdf`` kinematics, reflected rotor inertia columns (``tau_des`` holds rotor
+  inertia too), friction per :mod:`identification.friction`; LMI prior = the URDF's nominal inertias, zero friction,
+  zero rotor inertia.
+* Metrics per joint on validation: RMSE [Nm] and relative error ``RMSE / RMS(measured torque)`` [%]; also over the
+  moving samples alone (``max |qd| > 0.02 rad/s``), since ~29 % of the trajectory is at rest with static holding
+  torques no rigid-body model predicts. The vendor's ``tau_des`` (factory model, rigid body + rotor, no friction)
+  is scored on the same samples.
+* Payload: :func:`identification.payload.identify_payload` (point mass, shared base parameters) on the
+  ``ur-20_02_19_14harm50sec`` / ``...Load`` pair (stated 2.805 kg), with each gain set; the ``15harm50sec`` pair is
+  a cross-check. The centre of mass is in the wrist-3 (last joint) frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.data.preprocess import acceleration
+from benchmark.data.schema import BadInputError, Clip
+from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of
+from identification.identify import IdentifiedModel, identify
+from identification.payload import identify_payload
+from identification.robot import from_urdf
+
+VALIDATION_FILE = "validation_data/ur-20_01_17-ptp_10_points.csv"
+PAYLOAD_PAIR = ("identification_data/ur-20_02_19_14harm50sec.csv",
+                "identification_data/ur-20_02_19_14harm50secLoad.csv")
+#: cross-check pair (same payload; its loaded file holds corrupted rows and a truncated last line, repaired)
+PAYLOAD_PAIR_CHECK = ("identification_data/ur-20_02_19_15harm50sec.csv",
+                      "identification_data/ur-20_02_19_15harm50secLoad.csv")
+STATED_PAYLOAD_KG = 2.805
+MOVING_QD = 0.02  # rad/s: a sample is "moving" when any joint is faster than this
+
+#: (label, method, friction) of the validation table
+VARIANTS: tuple[tuple[str, str, str], ...] = (
+    ("OLS + viscous/Coulomb", "ols", "viscous_coulomb"),
+    ("WLS + viscous/Coulomb", "wls", "viscous_coulomb"),
+    ("LMI (no friction)", "lmi", "none"),
+    ("LMI + viscous/Coulomb", "lmi", "viscous_coulomb"),
+    ("LMI + cubic", "lmi", "cubic"),
+    ("LMI + Stribeck", "lmi", "stribeck"),
+)
+
+
+@dataclass
+class Samples:
+    """Concatenated samples (N, 6): rad, rad/s, rad/s^2, Nm; ``tau_des`` [Nm] where the files hold it."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    tau_des: np.ndarray | None = None
+    files: list[str] = field(default_factory=list)
+
+
+def load_samples(paths: list[Path], gains: np.ndarray, filter: str = "zero_phase", log=print) -> Samples:
+    """Load, repair (reporting every dropped row), derive acceleration per file, concatenate."""
+    parts: list[tuple[Clip, np.ndarray]] = []
+    for p in paths:
+        clip, report = load_ur10e_csv_report(p, repair=True, gains=gains)
+        if report.dropped_rows:
+            log(str(report))
+        parts.append((clip, acceleration(clip.t, clip.qd, kind=filter)))
+    has_des = all("tau_des" in c.extra for c, _ in parts)
+    return Samples(
+        q=np.concatenate([c.q for c, _ in parts]), qd=np.concatenate([c.qd for c, _ in parts]),
+        qdd=np.concatenate([a for _, a in parts]), tau=np.concatenate([c.tau for c, _ in parts]),
+        tau_des=np.concatenate([c.extra["tau_des"] for c, _ in parts]) if has_des else None,
+        files=[p.name for p in paths])
+
+
+def identification_files(root: Path) -> list[Path]:
+    """Unloaded excitation runs of ``identification_data/`` (known payload 0 kg)."""
+    files = sorted((root / "identification_data").glob("*.csv"))
+    return [f for f in files if payload_of(f.name) == 0.0]
+
+
+def errors(pred: np.ndarray, tau: np.ndarray, mask: np.ndarray | None = None) -> dict[str, list[float]]:
+    """Per-joint RMSE [Nm] and relative error RMSE / RMS(tau) [%] (optionally on ``mask`` rows only)."""
+    if mask is not None:
+        pred, tau = pred[mask], tau[mask]
+    rmse = np.sqrt(np.mean((pred - tau) ** 2, axis=0))
+    rel = 100.0 * rmse / np.sqrt(np.mean(tau**2, axis=0))
+    return {"rmse": rmse.tolist(), "rel_pct": rel.tolist()}
+
+
+def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_phase",
+        variants: tuple[tuple[str, str, str], ...] = VARIANTS, files: list[Path] | None = None,
+        payload: bool = True, payload_crosscheck: bool = True, log=print) -> dict:
+    """The whole chain; returns the results (also printed through ``log``)."""
+    root = Path(root) if root else default_root()
+    if not root.is_dir():
+        raise FileNotFoundError(f"UR10e data folder not found: {root} (see README 'Real data')")
+    g = GAIN_SETS[gains]
+    robot = from_urdf(root / "ur10e.urdf", drive_gain=g, name="ur10e")
+    files = files if files is not None else identification_files(root)
+    t0 = time.perf_counter()
+    train = load_samples(files, g, filter, log)
+    val = load_samples([root / VALIDATION_FILE], g, filter, log)
+    moving = np.max(np.abs(val.qd), axis=1) > MOVING_QD
+    log(f"UR10e identification (MEASURED data, torque = {gains} x current, acceleration: {filter} 2 Hz Butterworth"
+        f" + difference): {len(files)} unloaded runs, {train.q.shape[0]} samples; validation "
+        f"{Path(VALIDATION_FILE).name}: {val.q.shape[0]} samples, {100 * (1 - moving.mean()):.0f}% at rest")
+    results: dict = {"gains": gains, "filter": filter, "n_train": int(train.q.shape[0]), "files": train.files,
+                     "n_val": int(val.q.shape[0]), "rest_fraction": float(1 - moving.mean()), "models": {}}
+    models: dict[str, IdentifiedModel] = {}
+    for label, method, fric in variants:
+        t1 = time.perf_counter()
+        model = identify(robot, train.q, train.qd, train.qdd, train.tau, method=method, friction=fric,
+                         rotor_inertia=True)
+        pred = model.predict(val.q, val.qd, val.qdd)
+        entry = {"method": method, "friction": fric, "train_rms": model.residual_rms.tolist(),
+                 "all": errors(pred, val.tau), "moving": errors(pred, val.tau, moving),
+                 "time_s": time.perf_counter() - t1}
+        entry["cond_base_regressor"] = model.info["cond_base_regressor"]
+        log(f"  {label}: {model.base.rank} base parameters, cond(W_b) = {entry['cond_base_regressor']:.3g}, "
+            "training residual RMS [Nm] " + " ".join(f"{x:.2f}" for x in model.residual_rms)
+            + (", link masses [kg] " + " ".join(f"{x:.2f}" for x in model.standard_params()[::10])
+               if model.theta is not None else ""))
+        if model.theta is not None:
+            entry["min_pseudo_inertia_eig"] = model.min_pseudo_inertia_eigs().tolist()
+            entry["masses_kg"] = model.standard_params()[::10].tolist()
+        results["models"][label] = entry
+        models[label] = model
+    if val.tau_des is not None:
+        results["models"]["vendor tau_des"] = {"method": "vendor", "friction": "none",
+                                               "all": errors(val.tau_des, val.tau),
+                                               "moving": errors(val.tau_des, val.tau, moving)}
+    log(format_table(results))
+    if payload:
+        results["payload"] = payload_estimates(root, filter, log)
+        if payload_crosscheck:
+            results["payload_crosscheck"] = payload_estimates(root, filter, log, pair=PAYLOAD_PAIR_CHECK)
+    results["time_s"] = time.perf_counter() - t0
+    results["_models"] = models
+    return results
+
+
+def payload_estimates(root: Path, filter: str = "zero_phase", log=print,
+                      pair: tuple[str, str] = PAYLOAD_PAIR) -> dict:
+    """Payload from an unloaded/loaded pair (default the 14-harmonic one), once per gain set."""
+    out = {}
+    for name, g in GAIN_SETS.items():
+        robot = from_urdf(root / "ur10e.urdf", drive_gain=g, name="ur10e")
+        u = load_samples([root / pair[0]], g, filter, log)
+        lo = load_samples([root / pair[1]], g, filter, log)
+        est = identify_payload(robot, (u.q, u.qd, u.qdd, u.tau), (lo.q, lo.qd, lo.qdd, lo.tau),
+                               friction="viscous_coulomb", rotor_inertia=True)
+        out[name] = {"mass_kg": est.mass, "mass_se_kg": est.mass_se, "com_m": est.com.tolist(),
+                     "com_se_m": est.com_se.tolist(), "error_pct": 100 * (est.mass / STATED_PAYLOAD_KG - 1),
+                     "gains": np.asarray(g).tolist()}
+        log(f"payload ({Path(pair[1]).stem} vs unloaded, gains {name}): m = {est.mass:.3f} +- "
+            f"{est.mass_se:.3f} kg (stated {STATED_PAYLOAD_KG} kg, {out[name]['error_pct']:+.1f}%), "
+            f"com = [{', '.join(f'{x:.3f}' for x in est.com)}] +- [{', '.join(f'{x:.3f}' for x in est.com_se)}] m"
+            " in the wrist-3 frame (point mass)")
+    return out
+
+
+def format_table(results: dict) -> str:
+    """Validation table: per joint RMSE [Nm] and relative error [%], all samples and moving samples."""
+    lines = []
+    for subset in ("all", "moving"):
+        head = "all samples" if subset == "all" else f"moving samples only (max|qd| > {MOVING_QD} rad/s)"
+        lines.append(f"\nvalidation on {Path(VALIDATION_FILE).name}, {head} (MEASURED UR10e, gains "
+                     f"{results['gains']}):")
+        lines.append(f"{'model':<24}" + "".join(f"{'j' + str(j + 1):>14}" for j in range(6)) + f"{'sum RMSE':>10}")
+        lines.append(f"{'':<24}" + "".join(f"{'RMSE Nm (rel)':>14}" for _ in range(6)))
+        for label, e in results["models"].items():
+            r, rel = e[subset]["rmse"], e[subset]["rel_pct"]
+            cells = "".join(f"{a:>7.2f} ({b:>3.0f}%)" for a, b in zip(r, rel))
+            lines.append(f"{label:<24}{cells}{sum(r):>10.2f}")
+    return "\n".join(lines)
+
+
+def _jsonable(results: dict) -> dict:
+    return {k: v for k, v in results.items() if not k.startswith("_")}
+
+
+def cli_main(argv: list[str] | None = None) -> int:
+    """``python -m benchmark identify-ur10e``: identify the UR10e and print the validation table and payload."""
+    ap = argparse.ArgumentParser(prog="python -m benchmark identify-ur10e", description=__doc__.split("\n")[0])
+    ap.add_argument("--root", default=None,
+                    help="dataset folder (default $TORQUEBENCH_UR10E or <repo>/../shared/data/ur10e)")
+    ap.add_argument("--gains", default="all", choices=["all", *sorted(GAIN_SETS)],
+                    help="gain set(s) of the validation table (default: one table per set)")
+    ap.add_argument("--filter", default="zero_phase", choices=("zero_phase", "causal"),
+                    help="acceleration filter (benchmark.data.preprocess)")
+    ap.add_argument("--json", default=None, help="write the results as JSON here")
+    ap.add_argument("--urdf", default=None,
+                    help="write the LMI + viscous/Coulomb standard parameters (first gain set) as URDF here")
+    ap.add_argument("--no-payload", action="store_true", help="skip the payload estimate")
+    args = ap.parse_args(argv)
+    root = Path(args.root) if args.root else default_root()
+    gain_sets = list(GAIN_SETS) if args.gains == "all" else [args.gains]
+    t0 = time.perf_counter()
+    out: dict = {}
+    try:
+        for k, gs in enumerate(gain_sets):
+            last = k == len(gain_sets) - 1
+            out[gs] = run(root, gains=gs, filter=args.filter, payload=last and not args.no_payload)
+    except (FileNotFoundError, BadInputError) as exc:
+        print(f"error: {exc}")
+        return 1
+    if args.urdf:
+        out[gain_sets[0]]["_models"]["LMI + viscous/Coulomb"].to_urdf(args.urdf)
+        print(f"identified URDF ({gain_sets[0]} gains) written to {args.urdf}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({gs: _jsonable(r) for gs, r in out.items()}, indent=2))
+        print(f"results written to {args.json}")
+    print(f"total {time.perf_counter() - t0:.1f} s")
+    return 0
+
+

@@ -1,0 +1,166 @@
+"""Speed figures of the learners, measured in one run (``make bench`` calls :func:`main` via benchmark.perf).
+
+1. Training throughput (windows/s, Adam + MSE, batch 512, window 16 x 24 features, synthetic standardised data) of
+   CNN-TCN, TCN and the LSTMs, on the threads the trainer uses. For the TCNs two variants of the same weights:
+   *plain eager*: windows gathered from a ``(N, W, F)`` array per batch, transposed, the full causal sequence
+   computed and its last step taken (the straightforward implementation); *pruned* (what ``fit`` uses): inputs
+   stored channels-first once, only the positions the last output depends on computed
+   (:meth:`learners.tcn.TCNNet.forward_last`).
+2. Single-window CNN-TCN inference latency on one thread: plain eager torch call, pruned eager call, TorchScript
+   (frozen) and the NumPy runtime of :mod:`learners.export`, with the largest deviation from the plain call.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from benchmark.data.windows import WindowSet
+from learners.export import export_numpy, export_torchscript
+from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
+from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor, parameter_report
+from learners.train import available_cpus, configure_threads
+
+
+def _train_throughput(module: torch.nn.Module, x: np.ndarray, y: torch.Tensor, steps: int, batch: int = 512,
+                      warmup: int = 1) -> tuple[float, float | None]:
+    """Windows/s of Adam steps, (pruned path used by ``fit``, plain eager path or None).
+
+    Plain: per-batch gather from ``(N, W, F)`` + transpose + full-sequence forward. The two variants alternate
+    step by step on the same module, so a change of machine load hits both alike.
+    """
+    torch.manual_seed(0)
+    opt = torch.optim.Adam(module.parameters(), lr=1e-3)
+    module.train()
+    n = x.shape[0]
+    xt = torch.from_numpy(np.ascontiguousarray(x.transpose(0, 2, 1)))
+    xw = torch.from_numpy(x)
+    gen = torch.Generator().manual_seed(0)
+    has_plain = hasattr(module, "forward_plain")
+    spent = {True: 0.0, False: 0.0}
+    for i in range(warmup + steps):
+        for plain in ((False, True) if has_plain else (False,)):
+            t0 = time.perf_counter()
+            idx = torch.randint(0, n, (batch,), generator=gen)
+            if plain:
+                out = module.forward_plain(xw[idx].transpose(1, 2))
+            else:
+                out = module(xt.index_select(0, idx))
+            opt.zero_grad(set_to_none=True)
+            loss = torch.mean((out - y.index_select(0, idx)) ** 2)
+            loss.backward()
+            opt.step()
+            if i >= warmup:
+                spent[plain] += time.perf_counter() - t0
+    rate = {k: steps * batch / v if v else None for k, v in spent.items()}
+    return rate[False], rate[True] if has_plain else None
+
+
+def _latency_us(f: Callable[[], object], repeat: int = 300, rounds: int = 7) -> tuple[float, float]:
+    """(median, best) over ``rounds`` of the mean time per call [us]; the best is the least disturbed by other
+    processes on a shared machine."""
+    f()
+    out = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for _ in range(repeat):
+            f()
+        out.append((time.perf_counter() - t) / repeat * 1e6)
+    return float(np.median(out)), float(np.min(out))
+
+
+def _windows(n: int, w: int = 16, joints: int = 6, seed: int = 0) -> WindowSet:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, w, 4 * joints))
+    tau = x[:, -1, 3 * joints:]
+    y = 0.9 * tau + 0.1 * x[:, -2, :joints]
+    return WindowSet(x=x, y=y, k_next=rng.normal(size=(n, 3 * joints)), task="forecast", tau_last=tau.copy())
+
+
+def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> dict[str, float]:
+    """Print and return the learners' speed figures. ``steps``: timed training batches per model;
+    ``threads``: training threads (None: all available CPUs, as ``fit``)."""
+    if quick:
+        steps = 3
+    threads = configure_threads(threads)
+    print(f"learners bench: torch {torch.__version__}, {threads} thread(s) for training, batch 512, "
+          f"window 16 x 24 features (synthetic data)")
+    print(parameter_report())
+    res: dict[str, float] = {}
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(8192, 16, 24)).astype(np.float32)
+    y = torch.from_numpy(rng.normal(size=(8192, 6)).astype(np.float32))
+    nets = {"cnn_tcn": CNNTCNPredictor(), "tcn": TCNPredictor(), "cnn_tcn_opt": JointwiseCNNTCNPredictor(),
+            "lstm": LSTMPredictor(), "mc_lstm": McLSTMPredictor(), "cnn_lstm": CNNLSTMPredictor()}
+    print("training throughput [windows/s]:")
+    for name, pred in nets.items():
+        torch.manual_seed(0)
+        module = pred._build_module(24, 6)
+        fast, plain = _train_throughput(module, x, y, steps=steps)
+        res[f"train_{name}"] = fast
+        if plain is not None:
+            res[f"train_{name}_plain"] = plain
+            print(f"  {name:12s} plain eager {plain:8.0f}   pruned (used by fit) {fast:8.0f}   x{fast / plain:.2f}")
+        else:
+            print(f"  {name:12s} {fast:8.0f}")
+
+    # --- single-window latency on one core ----------------------------------------------------------------------
+    torch.set_num_threads(1)
+    ws = _windows(1024)
+    pred = CNNTCNPredictor(max_epochs=1, progress=False, n_threads=1).fit(ws)
+    module = pred.module_.eval()
+    x1 = ws.x[:1]
+    xt = torch.from_numpy(((x1 - pred.x_scaler_.mean) / pred.x_scaler_.std).astype(np.float32)
+                          .transpose(0, 2, 1).copy())
+    traced = export_torchscript(pred)
+    fast_np = export_numpy(pred)
+
+    def eager_plain() -> np.ndarray:  # the whole predict path, as a user would call it on one window
+        with torch.no_grad():
+            xs = torch.from_numpy(((x1 - pred.x_scaler_.mean) / pred.x_scaler_.std).astype(np.float32)
+                                  .transpose(0, 2, 1).copy())
+            return pred.y_scaler_.inverse(module.forward_plain(xs).numpy())[0]
+
+    def eager_fast() -> np.ndarray:
+        with torch.inference_mode():
+            return module(xt)
+
+    def script() -> np.ndarray:
+        with torch.inference_mode():
+            return traced(xt)
+
+    def numpy_one() -> np.ndarray:
+        return fast_np.predict_one(ws.x[0])
+
+    with torch.no_grad():
+        ref = module.forward_plain(xt).numpy()[0]
+    dev = {"eager pruned": float(np.abs(eager_fast().numpy()[0] - ref).max()),
+           "TorchScript": float(np.abs(script().numpy()[0] - ref).max()),
+           "NumPy": float(np.abs(fast_np.standardised_one(ws.x[0]) - ref).max())}
+    lat = {"eager plain (full sequence)": _latency_us(eager_plain), "eager pruned": _latency_us(eager_fast),
+           "TorchScript": _latency_us(script), "NumPy": _latency_us(numpy_one)}
+    print("single-window CNN-TCN inference latency, 1 thread [us] (target <= 200), median / best of 7 rounds:")
+    for k, (med, best) in lat.items():
+        d = f"   max |diff| vs plain {dev[k]:.1e} (standardised)" if k in dev else ""
+        print(f"  {k:28s} {med:8.1f} / {best:8.1f}{d}")
+    keys = {"eager plain (full sequence)": "eager_plain", "eager pruned": "eager_pruned",
+            "TorchScript": "torchscript", "NumPy": "numpy"}
+    res.update({f"latency_us_{keys[k]}": v[0] for k, v in lat.items()})
+    res.update({f"latency_us_{keys[k]}_best": v[1] for k, v in lat.items()})
+    torch.set_num_threads(threads)
+    print(f"(CPUs available: {available_cpus()})")
+    return res
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=12)
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args()
+    main(a.steps, a.quick, a.threads)

@@ -1,0 +1,153 @@
+"""Predictors built on the identified physics model (:func:`identification.identify.identify`).
+
+* :class:`ClassicalPredictor`: the identified rigid body (+ friction) evaluated at the target instant,
+  ``tau(t+1) = cls(q, qd, qdd)(t+1)`` from ``k_next``; both tasks (in the forecast task it ignores the measured
+  torque). Registry: ``rigid_body_ols`` / ``rigid_body_lmi`` (viscous + Coulomb + offset friction columns, the usual
+  identification model) and ``cubic_friction`` (LMI rigid body + the cubic friction of the paper's ref. [11]).
+* :class:`ClassicalPersistencePredictor`: classical + residual persistence, forecast task only,
+  ``tau(t+1) = tau(t) + cls(t+1) - cls(t)``, with ``cls(t)`` from the last window row's kinematics ``x[:, -1, :3n]``:
+  the model error is assumed to persist one step, only the modelled change is added.
+* :class:`HybridPredictor`: identified physics + a CNN-TCN trained on its residual, ``tau(t+1) = cls(t+1) +
+  net(x)``; with ``target="increment"`` (forecast) the network learns the residual of classical + residual
+  persistence instead, ``tau(t+1) = tau(t) + cls(t+1) - cls(t) + net(x)``.
+
+Identification samples are the training windows' target instants ``(k_next, y)`` (each window contributes its own
+``t+1``, so no sample is counted twice in windows of consecutive ``t``); ``max_samples`` takes a fixed random subset.
+``robot`` (a :class:`identification.robot.RobotModel`) defaults to the nominal CURA6.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from benchmark.data.windows import WindowSet
+from learners.base import Predictor
+from learners.tcn import CNNTCNPredictor
+
+
+def _robot(robot):
+    if robot is None:
+        from identification.robot import cura6
+
+        return cura6()
+    return robot
+
+
+def _split(k: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    k = np.asarray(k, dtype=np.float64)
+    return k[:, :n], k[:, n:2 * n], k[:, 2 * n:3 * n]
+
+
+def identify_from_windows(robot, train: WindowSet, method: str, friction: str, identify_kwargs: dict | None,
+                          max_samples: int | None, seed: int):
+    """Identify on the target instants ``(k_next, y)`` of ``train``; returns the IdentifiedModel."""
+    from identification.identify import identify
+
+    idx = np.arange(len(train))
+    if max_samples is not None and idx.size > max_samples:
+        idx = np.sort(np.random.default_rng(seed).choice(idx, size=max_samples, replace=False))
+    q, qd, qdd = _split(train.k_next[idx], train.n_joints)
+    if robot.n != train.n_joints:
+        raise ValueError(f"robot {robot.name!r} has {robot.n} joints, the windows {train.n_joints}")
+    return identify(robot, q, qd, qdd, np.asarray(train.y[idx], dtype=np.float64), method=method,
+                    friction=friction, **(identify_kwargs or {}))
+
+
+class _PhysicsMixin:
+    """Shared fitting of the identified model; needs ``robot, method, friction, identify_kwargs, max_samples``."""
+
+    def _identify(self, train: WindowSet) -> None:
+        self.robot_ = _robot(self.robot)
+        self.model_ = identify_from_windows(self.robot_, train, self.method, self.friction, self.identify_kwargs,
+                                            self.max_samples, getattr(self, "seed", 0))
+
+    def cls_next(self, ws: WindowSet) -> np.ndarray:
+        """Identified model at the target instant t+1 [Nm] (B, n)."""
+        return self.model_.predict(*_split(ws.k_next, ws.n_joints))
+
+    def cls_last(self, ws: WindowSet) -> np.ndarray:
+        """Identified model at t, from the last window row's kinematics [Nm] (B, n) (forecast windows)."""
+        return self.model_.predict(*_split(ws.x[:, -1, :3 * ws.n_joints], ws.n_joints))
+
+
+class ClassicalPredictor(_PhysicsMixin, Predictor):
+    """Identified rigid body + friction at the target instant. ``method``: ``"ols" | "wls" | "lmi"``;
+    ``friction``: ``"none" | "viscous_coulomb" | "cubic" | "stribeck"``; ``identify_kwargs``: passed on to
+    :func:`identification.identify.identify` (e.g. ``regularization``, ``prior``)."""
+
+    def __init__(self, method: str = "lmi", friction: str = "viscous_coulomb", robot=None,
+                 identify_kwargs: dict | None = None, max_samples: int | None = None, seed: int = 0) -> None:
+        self.method = method
+        self.friction = friction
+        self.robot = robot
+        self.identify_kwargs = identify_kwargs
+        self.max_samples = max_samples
+        self.seed = seed
+
+    def fit(self, train: WindowSet, val: WindowSet | None = None) -> ClassicalPredictor:
+        self._check(train, fitting=True)
+        self._identify(train)
+        self.task_ = train.task
+        self.n_joints_ = train.n_joints
+        return self
+
+    def predict(self, ws: WindowSet) -> np.ndarray:
+        self._check(ws)
+        return self.cls_next(ws)
+
+    def _get_state(self) -> dict[str, Any]:
+        return {"task_": self.task_, "n_joints_": self.n_joints_, "model_": self.model_, "robot_": self.robot_}
+
+    def _set_state(self, state: dict[str, Any]) -> None:
+        for k, v in state.items():
+            setattr(self, k, v)
+
+
+class ClassicalPersistencePredictor(ClassicalPredictor):
+    """Classical + residual persistence ``tau(t) + cls(t+1) - cls(t)`` [Nm], forecast task only."""
+
+    tasks = ("forecast",)
+
+    def fit(self, train: WindowSet, val: WindowSet | None = None) -> ClassicalPersistencePredictor:
+        self._check(train, fitting=True, need_tau_last=True)
+        self._identify(train)
+        self.task_ = train.task
+        self.n_joints_ = train.n_joints
+        return self
+
+    def predict(self, ws: WindowSet) -> np.ndarray:
+        self._check(ws, need_tau_last=True)
+        return np.asarray(ws.tau_last, dtype=np.float64) + self.cls_next(ws) - self.cls_last(ws)
+
+
+class HybridPredictor(_PhysicsMixin, CNNTCNPredictor):
+    """Identified physics + a CNN-TCN on its residual. Physics options as :class:`ClassicalPredictor`
+    (``method``, ``friction``, ``robot``, ``identify_kwargs``, ``max_samples``); network and training options as
+    :class:`learners.tcn.CNNTCNPredictor`. The physics model is identified on the training windows only."""
+
+    def __init__(self, method: str = "lmi", friction: str = "viscous_coulomb", robot=None,
+                 identify_kwargs: dict | None = None, max_samples: int | None = None, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.method = method
+        self.friction = friction
+        self.robot = robot
+        self.identify_kwargs = identify_kwargs
+        self.max_samples = max_samples
+
+    def _fit_offset_model(self, train: WindowSet) -> None:
+        self._identify(train)
+
+    def _offset(self, ws: WindowSet) -> np.ndarray:
+        if self.target == "increment":
+            return np.asarray(ws.tau_last, dtype=np.float64) + self.cls_next(ws) - self.cls_last(ws)
+        return self.cls_next(ws)
+
+    def _get_state(self) -> dict[str, Any]:
+        return {**super()._get_state(), "model_": self.model_, "robot_": self.robot_}
+
+    def _set_state(self, state: dict[str, Any]) -> None:
+        super()._set_state(state)
+        self.model_ = state["model_"]
+        self.robot_ = state["robot_"]

@@ -1,0 +1,139 @@
+"""Persistence, classical (identified physics) and hybrid predictors on constructed data; the registry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from benchmark.data.windows import WindowSet
+from learners.base import load
+from learners.persistence import PersistencePredictor
+from learners.registry import REGISTRY, TASKS_OF, make, names
+
+torch.set_num_threads(1)
+W = 4
+
+
+@pytest.fixture(scope="module")
+def robot():
+    from identification.robot import cura6
+
+    return cura6()
+
+
+def trajectory(robot, n_samples: int = 300, seed: int = 0, bias: float = 0.0):
+    """Smooth multi-sine joint trajectory; torque from the robot's own RNEA (+ a constant per-joint ``bias``)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_samples) / 24.0
+    n = robot.n
+    amp, w, ph = rng.uniform(0.3, 1.0, (3, n)), rng.uniform(0.5, 2.0, (3, n)), rng.uniform(0, 6, (3, n))
+    q = (amp[:, None] * np.sin(w[:, None] * t[None, :, None] + ph[:, None])).sum(0)
+    qd = (amp[:, None] * w[:, None] * np.cos(w[:, None] * t[None, :, None] + ph[:, None])).sum(0)
+    qdd = -(amp[:, None] * w[:, None] ** 2 * np.sin(w[:, None] * t[None, :, None] + ph[:, None])).sum(0)
+    tau = robot.rnea(q, qd, qdd) + bias * np.arange(1, n + 1)
+    return q, qd, qdd, tau
+
+
+def windows_of(q, qd, qdd, tau, task: str = "forecast", w: int = W) -> WindowSet:
+    """Windows in the layout of benchmark.data.windows, built here: forecast rows t-W+1..t, target t+1."""
+    k = np.concatenate([q, qd, qdd], axis=1)
+    n_t = q.shape[0]
+    if task == "forecast":
+        full = np.concatenate([k, tau], axis=1)
+        x = np.stack([full[s:s + w] for s in range(n_t - w)])
+        return WindowSet(x=x, y=tau[w:], k_next=k[w:], task=task, tau_last=tau[w - 1:-1].copy())
+    x = np.stack([k[s + 1:s + 1 + w] for s in range(n_t - w)])
+    return WindowSet(x=x, y=tau[w:], k_next=k[w:], task=task)
+
+
+def test_persistence_is_last_torque(robot) -> None:
+    ws = windows_of(*trajectory(robot, 60))
+    p = PersistencePredictor().fit(ws)
+    pred = p.predict(ws)
+    assert np.array_equal(pred, ws.x[:, -1, 18:])  # tau(t) is the last row's torque columns
+    assert not np.allclose(pred, ws.y)
+    with pytest.raises(ValueError, match="forecast"):
+        PersistencePredictor().fit(windows_of(*trajectory(robot, 60), task="inverse_dynamics"))
+
+
+@pytest.mark.parametrize("task", ["forecast", "inverse_dynamics"])
+@pytest.mark.parametrize("friction", ["none", "viscous_coulomb"])
+def test_ols_rigid_body_is_exact_on_rnea_torque(robot, task: str, friction: str) -> None:
+    train = windows_of(*trajectory(robot, 300, seed=1), task=task)
+    test = windows_of(*trajectory(robot, 80, seed=2), task=task)
+    p = make("rigid_body_ols", friction=friction, robot=robot).fit(train)
+    scale = np.abs(test.y).max()
+    assert np.abs(p.predict(test) - test.y).max() < 1e-8 * scale
+    assert p.predict(test).shape == test.y.shape
+
+
+def test_lmi_and_cubic_fit_rnea_torque_closely(robot) -> None:
+    train = windows_of(*trajectory(robot, 300, seed=1))
+    test = windows_of(*trajectory(robot, 80, seed=2))
+    rms = np.sqrt(np.mean(test.y ** 2))
+    for name in ("rigid_body_lmi", "cubic_friction"):
+        err = make(name, robot=robot).fit(train).predict(test) - test.y
+        assert np.sqrt(np.mean(err ** 2)) < 1e-3 * rms  # the prior regulariser leaves a small bias only
+
+
+def test_classical_persistence_cancels_a_persistent_model_error(robot) -> None:
+    clean = windows_of(*trajectory(robot, 300, seed=1))
+    biased = windows_of(*trajectory(robot, 80, seed=2, bias=0.7))  # unmodelled constant torque per joint
+    cls = make("rigid_body_ols", friction="none", robot=robot).fit(clean)
+    cp = make("classical_persistence", method="ols", friction="none", robot=robot).fit(clean)
+    bias = 0.7 * np.arange(1, 7)
+    assert np.allclose(cls.predict(biased) - biased.y, -bias, atol=1e-8)  # classical misses the bias
+    assert np.abs(cp.predict(biased) - biased.y).max() < 1e-8 * np.abs(biased.y).max()  # ...this cancels it
+    expected = biased.tau_last + cls.predict(biased) - cls.model_.predict(*np.split(biased.x[:, -1, :18], 3, 1))
+    assert np.allclose(cp.predict(biased), expected)
+    with pytest.raises(ValueError, match="forecast"):
+        make("classical_persistence").fit(windows_of(*trajectory(robot, 60), task="inverse_dynamics"))
+
+
+def test_hybrid_learns_the_physics_residual(robot, tmp_path) -> None:
+    rng = np.random.default_rng(5)
+    q, qd, qdd, tau = trajectory(robot, 300, seed=1)
+    ws = windows_of(q, qd, qdd, tau + 0.05 * rng.normal(size=tau.shape))
+    h = make("hybrid", method="ols", friction="none", robot=robot, conv_channels=8, channels=8, max_epochs=1,
+             progress=False, n_threads=1).fit(ws)
+    cls = make("rigid_body_ols", friction="none", robot=robot).fit(ws)
+    assert np.allclose(h.cls_next(ws), cls.predict(ws))
+    # the network's target is the residual: its scale is the noise (0.05 Nm), not the torque (tens of Nm)
+    assert np.all(h.y_scaler_.std < 0.2)
+    err = np.abs(h.predict(ws) - ws.y).mean()
+    assert err < 0.5 and err < 0.02 * np.abs(ws.y).mean()
+    h.save(tmp_path / "h.pt")
+    assert np.array_equal(load(tmp_path / "h.pt").predict(ws), h.predict(ws))
+    inc = make("hybrid_inc", method="ols", friction="none", robot=robot, conv_channels=8, channels=8,
+               max_epochs=1, progress=False, n_threads=1).fit(ws)
+    z = inc.predict_standardised(ws)
+    base = ws.tau_last + inc.cls_next(ws) - inc.cls_last(ws)
+    assert np.allclose(inc.predict(ws), inc.y_scaler_.inverse(z) + base)
+
+
+def test_classical_save_load_round_trip(robot, tmp_path) -> None:
+    ws = windows_of(*trajectory(robot, 200, seed=3))
+    p = make("rigid_body_ols", robot=robot).fit(ws)
+    p.save(tmp_path / "c.pt")
+    q = load(tmp_path / "c.pt")
+    assert np.array_equal(q.predict(ws), p.predict(ws))
+    assert q.get_params()["method"] == "ols"
+    with pytest.raises(ValueError, match="fitted on task 'forecast'"):
+        q.predict(windows_of(*trajectory(robot, 60), task="inverse_dynamics"))
+
+
+def test_registry() -> None:
+    with pytest.raises(ValueError, match="unknown predictor 'cnn-tcn'; valid names: persistence, .*cnn_tcn"):
+        make("cnn-tcn")
+    with pytest.raises(ValueError, match="no parameter"):
+        make("tcn", chanels=8)
+    for name in REGISTRY:
+        p = make(name)
+        assert p.name == name and not p.is_fitted
+        if name.endswith("_inc"):
+            assert p.target == "increment" and TASKS_OF[name] == ("forecast",)
+    assert "persistence" not in names("inverse_dynamics") and "cnn_tcn" in names("inverse_dynamics")
+    assert {"persistence", "rigid_body_ols", "rigid_body_lmi", "cubic_friction", "classical_persistence",
+            "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid", "cnn_tcn_inc"} <= set(REGISTRY)
+    assert make("cnn_tcn", max_epochs=3).get_params()["max_epochs"] == 3
