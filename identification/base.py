@@ -65,17 +65,25 @@ def base_parameters_of_regressor(w: np.ndarray, names: Sequence[str], rank_rtol:
     w = np.asarray(w, dtype=float)
     if w.ndim != 2:
         raise ValueError(f"expected a stacked 2-D regressor, got shape {w.shape}")
-    _, r_mat, piv = scipy.linalg.qr(w, mode="economic", pivoting=True)
+    p = w.shape[1]
+    # Column pivoting breaks ties between equal-norm columns by round-off, which differs between BLAS builds and
+    # thread counts. A tiny deterministic weight (1 + 1e-6 for the first column down to 1 for the last) makes the
+    # earlier parameter win every tie, so the base set is the same everywhere; beta is then solved unweighted.
+    tie_break = 1.0 + 1e-6 * (p - np.arange(p)) / p
+    _, r_mat, piv = scipy.linalg.qr(w * tie_break, mode="economic", pivoting=True)
     diag = np.abs(np.diag(r_mat))
     if diag.size == 0 or diag[0] == 0:
         raise ValueError("regressor is identically zero: no parameter is identifiable")
     rank = int(np.sum(diag > rank_rtol * diag[0]))
     b, d = piv[:rank], piv[rank:]
-    beta = scipy.linalg.solve_triangular(r_mat[:rank, :rank], r_mat[:rank, rank:]) if d.size else np.zeros((rank, 0))
+    if d.size:
+        beta = np.linalg.lstsq(w[:, b], w[:, d], rcond=None)[0]
+        beta[np.abs(beta) < 1e-10] = 0.0
+    else:
+        beta = np.zeros((rank, 0))
     # order base columns by parameter index for readability (beta rows follow)
     order = np.argsort(b)
     b, beta = b[order], beta[order]
-    p = w.shape[1]
     comb = np.zeros((rank, p))
     comb[np.arange(rank), b] = 1.0
     comb[:, d] = beta

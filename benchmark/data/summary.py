@@ -109,7 +109,7 @@ def twin_summary(clips: Sequence[Clip], config=None) -> str:
         lines.append(describe_clips([c for c in clips if c.meta.role == role], f"all {role}"))
     lines.append("")
     t0 = time.perf_counter()
-    predict = fit_classical([c for c in clips if c.meta.role == "train"], step=8)
+    predict = fit_classical([c for c in clips if c.meta.role == "train"], step=16)
     t_fit = time.perf_counter() - t0
     lines.append("joint:                              " + " ".join(f"{'j' + str(j + 1):>7}" for j in range(6)))
     for name in SETS:
@@ -136,7 +136,7 @@ def twin_summary(clips: Sequence[Clip], config=None) -> str:
         lines.append("  classical residual MAE [% of max]  " + _fmt(100 * mae / tmax))
         lines.append("  classical residual RMS [% of max]  " + _fmt(100 * rms / tmax))
     lines.append("(classical = OLS on the base parameters of the nominal CURA6 + viscous/Coulomb friction, identified"
-                 " once on all training clips (every 8th sample, mixed payloads, payload unknown, zero-phase"
+                 " once on all training clips (every 16th sample, mixed payloads, payload unknown, zero-phase"
                  f" acceleration; {t_fit:.1f} s), evaluated on each set's test clips)")
     lines.append("Where the twin stays below the paper's maxima (joint 1: no gravity load; joint 3: its gravity torque"
                  " is below joint 2's on this arm), the physics is kept plausible and the gap is printed instead.")

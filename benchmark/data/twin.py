@@ -17,7 +17,8 @@ Ground truth torque [Nm] (what the classical model does not hold)
     * ``tau_rb = pin.rnea`` of the **true** arm: nominal CURA6 links perturbed per link (seeded by ``param_seed``):
       mass x (1 + U(-mass_dev, mass_dev)), centre of mass + U(-com_dev, com_dev) m per axis, rotational inertia
       about the COM x (1 + U(-inertia_dev, inertia_dev)) (a positive scaling of a PSD matrix: physically
-      consistent), plus the clip's payload (a box at the flange, ``Payload(mass)``);
+      consistent), plus the clip's payload (an 8 cm box 6 cm out along the flange axis, its COM up to
+      ``payload_com_offset`` off the axis, drawn per clip);
     * ``tau_rotor = I_r qdd``: reflected rotor inertia, nominal ``robot.rotor_inertia`` x (1 + U(+-rotor_dev));
     * ``tau_friction``: Stribeck + Coulomb + viscous + load-dependent Coulomb,
       ``h(T) [(fc + (fs - fc) exp(-(qd/vs)^2)) + mu |tau_rb + tau_rotor|] tanh(qd/eps) + h(T) fv qd``,
@@ -42,7 +43,15 @@ Clips: ``n_train`` training clips of ``train_samples`` and ``n_test`` test clips
 ``rate_hz``; clip ``k`` belongs to the group ``GROUP_PATTERN[k % 16]``: ``A`` low speed (5-20 %) and load 0-4 kg,
 ``B`` speed 5-70 % and load 0-0.8 kg, ``C`` speed 5-70 % and load 3.6-4.1 kg, ``O`` other (20-70 %, 0.8-3.6 kg).
 With 91 clips each group A, B, C has 28-29 clips, so each of the paper's three sets has >= 15 train and test clips.
-Deterministic: clip ``k`` draws from ``numpy.random.default_rng([seed, role, k])``.
+Deterministic: clip ``k`` draws from ``numpy.random.default_rng([seed, role, k])``. The cache key is the config
+plus :data:`VERSION`: bump VERSION whenever the generator's code changes what it produces.
+
+Calibration (seed 0, ``python -m benchmark twin``; SIMULATED): per-set maxima stay below the paper's on joint 1
+(~40-55 Nm against 81-117: joint 1 carries no gravity, only inertia and friction) and joint 3 (~60-80 against
+103-127: its gravity torque is below joint 2's on this arm); joint 2 lands within -12..+23 %; wrist joints 4-5
+lie above (up to ~2x on joint 4: the static torque of a 4 kg payload on this wrist geometry alone is ~17 Nm);
+joint 6 slightly below. The classical residual (OLS, unknown payload) is ~2.5-15 % of each joint's maximum. The
+summary prints the exact gaps.
 """
 
 from __future__ import annotations
