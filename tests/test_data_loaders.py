@@ -175,3 +175,20 @@ def test_real_ur10e_defects_detected_and_repaired(ur10e_dir):
     clean = load_ur10e_csv(ur10e_dir / "validation_data" / "ur-20_01_17-ptp_10_points.csv")
     assert clean.meta.extra["n_columns"] == 31 and clean.extra["tau_des"].shape == clean.q.shape
     assert clean.meta.role == "test" and np.median(np.diff(clean.t)) == pytest.approx(0.01, abs=0.002)
+
+
+def test_generic_parquet_bad_values_named(tmp_path, urdf):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    a = _good_rows()
+    a[7, 4] = np.nan  # q4 at data row 8
+    a[20, 0] = a[19, 0]  # duplicated time at data row 21
+    path = tmp_path / "bad.parquet"
+    pq.write_table(pa.table({h: a[:, k] for k, h in enumerate(HEADER)}), path)
+    with pytest.raises(BadInputError) as exc:
+        load_generic(path, urdf, GAINS)
+    rows = {(d.row, d.field) for d in exc.value.defects}
+    assert (8, "q4") in rows and (21, "t") in rows
+    clip, rep = load_table(path, _robot(urdf), repair=True)
+    assert rep.dropped_rows == [8, 21] and len(clip) == 38

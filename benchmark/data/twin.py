@@ -267,20 +267,14 @@ def clip_settings(config: TwinConfig, role: str, k: int) -> tuple[str, float, fl
     return group, round(speed, 2), round(load, 3), rng
 
 
-def simulate_clip(config: TwinConfig, plant: TruePlant, role: str, k: int) -> Clip:
-    """Clip ``k`` of ``role``: kinematics, true torque and its components, measured signals."""
-    group, speed, load, rng = clip_settings(config, role, k)
-    if role == "train":
-        T = config.train_samples
-    else:
-        T = int(rng.integers(config.test_samples[0], config.test_samples[1] + 1))
-    accel_frac = float(rng.uniform(*config.accel_frac))
-    r_off = config.payload_com_offset * math.sqrt(rng.uniform())
-    ang = rng.uniform(0, 2 * math.pi)
-    payload = Payload(mass=load, com=(r_off * math.cos(ang), r_off * math.sin(ang), 0.06))
-    robot = plant.robot.with_payload(payload)
-    t, q, qd, qdd = motion(config, robot, T, speed, accel_frac, rng, payload_kg=load)
+def _respond(config: TwinConfig, plant: TruePlant, robot: RobotModel, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+             qdd: np.ndarray, rng: np.random.Generator):
+    """The true arm's response to the motion ``(t, q, qd, qdd)``: true torque and the measured signals.
+
+    Returns ``(tau_true, i_meas, q_meas, qd_meas, (tau_rb, tau_rotor, tau_fric, tau_rip, i_true))``.
+    """
     n = robot.n
+    T = t.shape[0]
     model, data = robot.model, robot.model.createData()
     tau_rb = np.empty((T, n))
     for i in range(T):
@@ -317,6 +311,25 @@ def simulate_clip(config: TwinConfig, plant: TruePlant, role: str, k: int) -> Cl
     v_res = q_res / config.velocity_window_s
     qd_meas = qd + config.velocity_noise * config.noise_scale * rng.standard_normal((T, n))
     qd_meas = np.round(qd_meas / v_res) * v_res
+    return tau_true, i_meas, q_meas, qd_meas, (tau_rb, tau_rotor, tau_fric, tau_rip, i_true)
+
+
+def simulate_clip(config: TwinConfig, plant: TruePlant, role: str, k: int) -> Clip:
+    """Clip ``k`` of ``role``: kinematics, true torque and its components, measured signals."""
+    group, speed, load, rng = clip_settings(config, role, k)
+    if role == "train":
+        T = config.train_samples
+    else:
+        T = int(rng.integers(config.test_samples[0], config.test_samples[1] + 1))
+    accel_frac = float(rng.uniform(*config.accel_frac))
+    r_off = config.payload_com_offset * math.sqrt(rng.uniform())
+    ang = rng.uniform(0, 2 * math.pi)
+    payload = Payload(mass=load, com=(r_off * math.cos(ang), r_off * math.sin(ang), 0.06))
+    robot = plant.robot.with_payload(payload)
+    t, q, qd, qdd = motion(config, robot, T, speed, accel_frac, rng, payload_kg=load)
+    tau_true, i_meas, q_meas, qd_meas, parts = _respond(config, plant, robot, t, q, qd, qdd, rng)
+    gain = robot.drive_gain
+    tau_rb, tau_rotor, tau_fric, tau_rip, i_true = parts
     extra = {"tau_true": tau_true}
     if config.keep_components:
         extra.update(tau_rb=tau_rb, tau_rotor=tau_rotor, tau_friction=tau_fric, tau_ripple=tau_rip, qdd_true=qdd,
@@ -326,6 +339,21 @@ def simulate_clip(config: TwinConfig, plant: TruePlant, role: str, k: int) -> Cl
                     extra={"group": group, "accel_frac": round(accel_frac, 4), "seed": config.seed,
                            "noise_scale": config.noise_scale, "payload_com_m": list(payload.com)})
     return Clip(t=t, q=q_meas, qd=qd_meas, meta=meta, current=i_meas, tau=i_meas * gain, extra=extra)
+
+
+def simulate_trajectory(config: TwinConfig, plant: TruePlant, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                        qdd: np.ndarray, payload_kg: float = 0.0, seed: int = 0, name: str = "excitation") -> Clip:
+    """The twin's measured response to a given motion (e.g. an excitation trajectory), same physics and sensors
+    as the dataset clips; the payload sits on the flange axis 6 cm out. Deterministic by ``(config.seed, seed)``."""
+    rng = np.random.default_rng([config.seed, 2, seed])
+    payload = Payload(mass=float(payload_kg), com=(0.0, 0.0, 0.06))
+    robot = plant.robot.with_payload(payload)
+    t, q, qd, qdd = (np.asarray(a, dtype=float) for a in (t, q, qd, qdd))
+    tau_true, i_meas, q_meas, qd_meas, _ = _respond(config, plant, robot, t, q, qd, qdd, rng)
+    meta = ClipMeta(robot="cura6", name=name, payload_kg=float(payload_kg), speed_pct=None, role="identification",
+                    source="simulated", extra={"seed": config.seed, "noise_scale": config.noise_scale})
+    return Clip(t=t, q=q_meas, qd=qd_meas, meta=meta, current=i_meas, tau=i_meas * robot.drive_gain,
+                extra={"tau_true": tau_true})
 
 
 def make_twin(config: TwinConfig | None = None, progress: bool = False) -> list[Clip]:
