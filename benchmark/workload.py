@@ -21,7 +21,8 @@ from benchmark.data.windows import WindowSet, make_windows
 from benchmark.store import atomic_write_json
 
 UR10E_SPLIT = "ur10e_ptp_validation"
-TRAINING_KEYS = ("max_epochs", "patience", "lr", "batch_size", "max_train_windows", "lr_schedule", "n_threads")
+TRAINING_KEYS = ("max_epochs", "patience", "lr", "batch_size", "max_train_windows", "epoch_windows", "lr_schedule",
+                 "n_threads")
 
 
 # --- dataset -------------------------------------------------------------------------------------------------------
@@ -148,6 +149,16 @@ def _trimmed(clips, window: int, task: str, filt: str, w_max: int) -> WindowSet:
                      clip_id=cat("clip_id"), moving=cat("moving"))
 
 
+def _every_kth(ws: WindowSet, limit: int | None) -> WindowSet:
+    """At most ``limit`` windows, evenly strided (validation is only for early stopping: a subset suffices)."""
+    if limit is None or len(ws) <= limit:
+        return ws
+    k = -(-len(ws) // int(limit))
+    return WindowSet(x=ws.x[::k], y=ws.y[::k], k_next=ws.k_next[::k], task=ws.task,
+                     tau_last=None if ws.tau_last is None else ws.tau_last[::k],
+                     clip_id=ws.clip_id[::k], moving=ws.moving[::k])
+
+
 @dataclass
 class UnitData:
     train: WindowSet
@@ -167,9 +178,10 @@ def data_for(runner, unit) -> UnitData:
     runner._windows = None
     split = runner.splits[unit.noise_scale][unit.split]
     w_max = max_window(runner.cfg)
+    val = _trimmed(split.val, unit.window, unit.task, unit.filter, w_max)
     data = UnitData(
         train=_trimmed(split.train, unit.window, unit.task, unit.filter, w_max),
-        val=_trimmed(split.val, unit.window, unit.task, unit.filter, w_max),
+        val=_every_kth(val, runner.cfg["training"]["max_val_windows"]),
         test=_trimmed(split.test, unit.window, unit.task, unit.filter, w_max),
         data_id=runner.data_ids[unit.noise_scale],
     )
@@ -433,9 +445,13 @@ def tables_stage(runner, results: dict) -> None:
     sweeps = []
     if cfg["window_sweep"]["enabled"]:
         sweeps.append({"kind": "window_sweep", "split": cfg["window_sweep"]["split"] if runner.simulated
-                       else UR10E_SPLIT, "task": cfg["window_sweep"]["task"]})
+                       else UR10E_SPLIT, "task": cfg["window_sweep"]["task"],
+                       "predictors": cfg["window_sweep"]["predictors"], "seeds": cfg["window_sweep"]["seeds"],
+                       "window": cfg["window"], "noise_scale": float(cfg["twin"]["noise_scale"])})
     if cfg["noise_sweep"]["enabled"] and runner.simulated:
-        sweeps.append({"kind": "noise_sweep", "split": cfg["noise_sweep"]["split"], "task": cfg["noise_sweep"]["task"]})
+        sweeps.append({"kind": "noise_sweep", "split": cfg["noise_sweep"]["split"], "task": cfg["noise_sweep"]["task"],
+                       "predictors": cfg["noise_sweep"]["predictors"], "seeds": cfg["noise_sweep"]["seeds"],
+                       "window": cfg["window"], "noise_scale": float(cfg["twin"]["noise_scale"])})
     results["sweeps"] = sweeps
     results["comparisons"] = [{"split": s, "task": t, "predictors": cfg["traces"]["predictors"]}
                               for s in split_names for t in cfg["tasks"]]

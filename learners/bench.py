@@ -5,7 +5,9 @@
    *plain eager*: windows gathered from a ``(N, W, F)`` array per batch, transposed, the full causal sequence
    computed and its last step taken (the straightforward implementation); *pruned* (what ``fit`` uses): inputs
    stored channels-first once, only the positions the last output depends on computed
-   (:meth:`learners.tcn.TCNNet.forward_last`).
+   (:meth:`learners.tcn.TCNNet.forward_last`). The two alternate step by step on the same module.
+   On a machine shared with other processes, multi-threaded timings are erratic (a thread that is descheduled
+   stalls the others); ``--threads 1`` gives the stable figures.
 2. Single-window CNN-TCN inference latency on one thread: plain eager torch call, pruned eager call, TorchScript
    (frozen) and the NumPy runtime of :mod:`learners.export`, with the largest deviation from the plain call.
 """
@@ -26,7 +28,7 @@ from learners.train import available_cpus, configure_threads
 
 
 def _train_throughput(module: torch.nn.Module, x: np.ndarray, y: torch.Tensor, steps: int, batch: int = 512,
-                      warmup: int = 1) -> tuple[float, float | None]:
+                      warmup: int = 3) -> tuple[float, float | None]:
     """Windows/s of Adam steps, (pruned path used by ``fit``, plain eager path or None).
 
     Plain: per-batch gather from ``(N, W, F)`` + transpose + full-sequence forward. The two variants alternate
@@ -83,8 +85,9 @@ def _windows(n: int, w: int = 16, joints: int = 6, seed: int = 0) -> WindowSet:
 def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> dict[str, float]:
     """Print and return the learners' speed figures. ``steps``: timed training batches per model;
     ``threads``: training threads (None: all available CPUs, as ``fit``)."""
+    warmup, repeat, rounds = (1, 30, 3) if quick else (3, 300, 7)
     if quick:
-        steps = 3
+        steps = 1
     threads = configure_threads(threads)
     print(f"learners bench: torch {torch.__version__}, {threads} thread(s) for training, batch 512, "
           f"window 16 x 24 features (synthetic data)")
@@ -99,7 +102,7 @@ def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> di
     for name, pred in nets.items():
         torch.manual_seed(0)
         module = pred._build_module(24, 6)
-        fast, plain = _train_throughput(module, x, y, steps=steps)
+        fast, plain = _train_throughput(module, x, y, steps=steps, warmup=warmup)
         res[f"train_{name}"] = fast
         if plain is not None:
             res[f"train_{name}_plain"] = plain
@@ -140,9 +143,10 @@ def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> di
     dev = {"eager pruned": float(np.abs(eager_fast().numpy()[0] - ref).max()),
            "TorchScript": float(np.abs(script().numpy()[0] - ref).max()),
            "NumPy": float(np.abs(fast_np.standardised_one(ws.x[0]) - ref).max())}
-    lat = {"eager plain (full sequence)": _latency_us(eager_plain), "eager pruned": _latency_us(eager_fast),
-           "TorchScript": _latency_us(script), "NumPy": _latency_us(numpy_one)}
-    print("single-window CNN-TCN inference latency, 1 thread [us] (target <= 200), median / best of 7 rounds:")
+    lat = {k: _latency_us(f, repeat, rounds) for k, f in (("eager plain (full sequence)", eager_plain),
+                                                           ("eager pruned", eager_fast), ("TorchScript", script),
+                                                           ("NumPy", numpy_one))}
+    print(f"single-window CNN-TCN inference latency, 1 thread [us] (target <= 200), median / best of {rounds} rounds:")
     for k, (med, best) in lat.items():
         d = f"   max |diff| vs plain {dev[k]:.1e} (standardised)" if k in dev else ""
         print(f"  {k:28s} {med:8.1f} / {best:8.1f}{d}")
@@ -150,6 +154,7 @@ def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> di
             "TorchScript": "torchscript", "NumPy": "numpy"}
     res.update({f"latency_us_{keys[k]}": v[0] for k, v in lat.items()})
     res.update({f"latency_us_{keys[k]}_best": v[1] for k, v in lat.items()})
+    res.update({f"max_dev_{keys[k]}": v for k, v in dev.items()})
     torch.set_num_threads(threads)
     print(f"(CPUs available: {available_cpus()})")
     return res

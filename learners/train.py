@@ -121,10 +121,12 @@ def _evaluate(module: nn.Module, x: torch.Tensor, y: torch.Tensor, chunk: int = 
 def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torch.Tensor | None,
                  yv: torch.Tensor | None, *, lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
                  patience: int = 10, lr_schedule: str = "plateau", weight_decay: float = 0.0, seed: int = 0,
-                 progress: bool = True, desc: str = "train") -> list[dict[str, float]]:
+                 progress: bool = True, desc: str = "train", epoch_windows: int | None = None
+                 ) -> list[dict[str, float]]:
     """Adam + MSE with early stopping on ``(xv, yv)``; restores the best weights; returns the per-epoch history.
 
-    ``xt``: (N, F, W) standardised inputs, ``yt``: (N, n) standardised targets.
+    ``xt``: (N, F, W) standardised inputs, ``yt``: (N, n) standardised targets. ``epoch_windows``: windows drawn
+    (without replacement, afresh each epoch) per epoch; None: every window every epoch.
     """
     if lr_schedule not in LR_SCHEDULES:
         raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {lr_schedule!r}")
@@ -142,8 +144,11 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
     for epoch in bar:
         module.train()
         perm = torch.randperm(n, generator=gen)
+        if epoch_windows is not None and epoch_windows < n:
+            perm = perm[:epoch_windows]
+        n_ep = perm.numel()
         tot = 0.0
-        for s in range(0, n, batch_size):
+        for s in range(0, n_ep, batch_size):
             idx = perm[s:s + batch_size]
             xb, yb = xt.index_select(0, idx), yt.index_select(0, idx)
             opt.zero_grad(set_to_none=True)
@@ -151,7 +156,7 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
             loss.backward()
             opt.step()
             tot += float(loss.detach()) * idx.numel()
-        train_loss = tot / n
+        train_loss = tot / n_ep
         val_loss = _evaluate(module, xv, yv) if xv is not None else train_loss
         lr_now = opt.param_groups[0]["lr"]
         history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "lr": lr_now,
@@ -176,7 +181,8 @@ class NetworkPredictor(Predictor):
 
     Training hyperparameters (all keyword arguments): ``target`` ("absolute" | "increment"), ``lr`` (Adam),
     ``batch_size``, ``max_epochs``, ``patience`` (early stopping, epochs), ``lr_schedule`` ("plateau" | "none"),
-    ``weight_decay``, ``max_train_windows`` (None: all), ``val_fraction`` (when no ``val`` is given), ``seed``,
+    ``weight_decay``, ``max_train_windows`` (a fixed random subset; None: all), ``epoch_windows`` (windows drawn
+    afresh each epoch from the training set; None: all), ``val_fraction`` (when no ``val`` is given), ``seed``,
     ``n_threads`` (None: all available CPUs), ``progress`` (tqdm bar), ``fast`` (use the pruned last-step
     evaluation where the network has one; same results as the plain evaluation).
     Subclasses implement ``_build_module(n_features, n_joints) -> nn.Module`` taking ``(B, F, W)``.
@@ -185,7 +191,8 @@ class NetworkPredictor(Predictor):
     def __init__(self, target: str = "absolute", lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
                  patience: int = 10, lr_schedule: str = "plateau", weight_decay: float = 0.0,
                  max_train_windows: int | None = None, val_fraction: float = 0.2, seed: int = 0,
-                 n_threads: int | None = None, progress: bool = True, fast: bool = True) -> None:
+                 n_threads: int | None = None, progress: bool = True, fast: bool = True,
+                 epoch_windows: int | None = None) -> None:
         self.target = target
         self.lr = lr
         self.batch_size = batch_size
@@ -199,6 +206,7 @@ class NetworkPredictor(Predictor):
         self.n_threads = n_threads
         self.progress = progress
         self.fast = fast
+        self.epoch_windows = epoch_windows
 
     @classmethod
     def _param_names(cls) -> list[str]:
@@ -276,7 +284,8 @@ class NetworkPredictor(Predictor):
         self.history_ = train_module(self.module_, xt, yt, xv, yv, lr=self.lr, batch_size=self.batch_size,
                                      max_epochs=self.max_epochs, patience=self.patience,
                                      lr_schedule=self.lr_schedule, weight_decay=self.weight_decay, seed=self.seed,
-                                     progress=self.progress, desc=self.name or type(self).__name__)
+                                     progress=self.progress, desc=self.name or type(self).__name__,
+                                     epoch_windows=self.epoch_windows)
         return self
 
     def predict_standardised(self, ws: WindowSet, chunk: int = 8192) -> np.ndarray:

@@ -94,7 +94,7 @@ def build(out_dir: Path) -> Path:
         recs = res.get("records", [])
         for sw in res.get("sweeps", []):
             fn = figures.window_sweep if sw["kind"] == "window_sweep" else figures.noise_sweep
-            fig = fn(recs, sw["split"], sw["task"], simulated)
+            fig = fn(recs, sw, simulated)
             pdf.savefig(fig)
             plt.close(fig)
         for cmp_ in res.get("comparisons", []):

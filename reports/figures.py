@@ -18,11 +18,18 @@ def _stamp(fig, simulated: bool) -> None:
         fig.text(0.99, 0.005, SIM_NOTE, ha="right", va="bottom", fontsize=7, color="firebrick")
 
 
-def window_sweep(records: list[dict], split: str, task: str, simulated: bool) -> plt.Figure:
+def _in_sweep(r: dict, sw: dict) -> bool:
+    """A record belongs to a sweep by what it is (split, task, predictor, seed), not by which group ran it."""
+    return (r["split"] == sw["split"] and r["task"] == sw["task"] and r["predictor"] in sw["predictors"]
+            and r["seed"] in sw["seeds"])
+
+
+def window_sweep(records: list[dict], sw: dict, simulated: bool) -> plt.Figure:
     """Sum of six-joint MAE against window length, one line per predictor (the paper's Fig. 5), mean +- std."""
+    split, task = sw["split"], sw["task"]
     series: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
-        if r.get("group") == "window_sweep" and r["split"] == split and r["task"] == task:
+        if _in_sweep(r, sw) and r["noise_scale"] == sw["noise_scale"]:
             series[r["predictor"]][r["window"]].append(r["metrics"]["all"]["sum_mae"])
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, by_w in sorted(series.items()):
@@ -40,11 +47,12 @@ def window_sweep(records: list[dict], split: str, task: str, simulated: bool) ->
     return fig
 
 
-def noise_sweep(records: list[dict], split: str, task: str, simulated: bool) -> plt.Figure:
+def noise_sweep(records: list[dict], sw: dict, simulated: bool) -> plt.Figure:
     """Sum MAE against the twin's current-noise scale: where each learner overtakes persistence."""
+    split, task = sw["split"], sw["task"]
     series: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
-        if r.get("group") == "noise_sweep" and r["split"] == split and r["task"] == task:
+        if _in_sweep(r, sw) and r["window"] == sw["window"]:
             series[r["predictor"]][r["noise_scale"]].append(r["metrics"]["all"]["sum_mae"])
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, by_s in sorted(series.items()):

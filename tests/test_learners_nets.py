@@ -222,3 +222,16 @@ def test_early_stopping_and_budget() -> None:
     q = make("tcn", channels=8, max_train_windows=50, **TINY).fit(ws)
     assert q.history_[0]["epoch"] == 1
     assert np.all(np.isfinite(q.predict(ws)))
+
+
+def test_bench_quick_runs_and_fast_paths_agree(capsys) -> None:
+    from learners.bench import main
+
+    res = main(quick=True, threads=1)
+    torch.set_num_threads(1)
+    out = capsys.readouterr().out
+    assert "training throughput" in out and "latency" in out and "about 14%" in out
+    for k in ("train_cnn_tcn", "train_cnn_tcn_plain", "train_tcn", "train_lstm", "latency_us_numpy",
+              "latency_us_eager_plain"):
+        assert res[k] > 0
+    assert max(res["max_dev_numpy"], res["max_dev_torchscript"], res["max_dev_eager_pruned"]) < 1e-5
