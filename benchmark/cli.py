@@ -16,6 +16,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "twin": ("benchmark.data.twin", "cli_main", "generate (or reuse) the CURA6 twin and print its per-split summary"),
     "ur10e": ("benchmark.data.ur10e", "cli_main", "load the UR10e set and print its summary and input defects"),
     "excitation": ("identification.excitation", "cli_main", "optimise a Fourier excitation trajectory (IPOPT)"),
+    "bless": ("benchmark.regression", "cli_main", "rewrite the metric regression references (quick profile)"),
     "identify-ur10e": ("benchmark.ur10e_identification", "cli_main", "identify the UR10e and print validation"),
 }
 

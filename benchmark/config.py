@@ -8,7 +8,6 @@ with a message that names the key, where it came from, and the valid keys at tha
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -114,5 +113,6 @@ def validate(cfg: dict) -> None:
 
 def config_hash(obj: Any) -> str:
     """Stable short hash of a JSON-serialisable object (key order independent)."""
-    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    from benchmark.data.store import config_hash as _hash
+
+    return _hash(obj)

@@ -197,7 +197,8 @@ class Runner:
 
 def cli_main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmark run", description="Run the torquebench benchmark.")
-    ap.add_argument("--profile", default="paper", help=f"profile name ({', '.join(config_mod.profiles())}) or JSON path")
+    ap.add_argument("--profile", default="paper",
+                    help=f"profile name ({', '.join(config_mod.profiles())}) or a JSON path")
     ap.add_argument("--config", default=None, help="a JSON file of overrides")
     ap.add_argument("--dataset", default=None, choices=["twin", "ur10e"], help="dataset (default: the profile's)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")

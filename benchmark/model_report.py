@@ -19,14 +19,16 @@ def model_text(payload_kg: float = 0.0) -> str:
     for j, row in enumerate(CURA6_MDH):
         ine = robot.model.inertias[j + 1]
         com = " ".join(f"{c:+.3f}" for c in ine.lever)
-        lines.append(f" {j + 1}  {row[0]:16.0f}  {row[1]:10.3f}  {row[2]:6.3f}  {row[3]:11.0f} | {ine.mass:8.3f}  {com}")
+        lines.append(f" {j + 1}  {row[0]:16.0f}  {row[1]:10.3f}  {row[2]:6.3f}  {row[3]:11.0f} | "
+                     f"{ine.mass:8.3f}  {com}")
     lines.append("")
     lines.append("limits per joint: q +-[rad] " + " ".join(f"{x:.2f}" for x in robot.q_max))
     lines.append("                  qd_max [rad/s] " + " ".join(f"{x:.2f}" for x in robot.qd_max))
     lines.append("                  qdd_max [rad/s^2] " + " ".join(f"{x:.1f}" for x in robot.qdd_max))
     lines.append("                  tau_max [Nm] " + " ".join(f"{x:.0f}" for x in robot.tau_max))
-    lines.append("drive gain K1*K2 [Nm/A] " + " ".join(f"{x:.0f}" for x in robot.drive_gain)
-                 + "   reflected rotor inertia [kg m^2] (twin only) " + " ".join(f"{x:.2f}" for x in robot.rotor_inertia))
+    lines.append("drive gain K1*K2 [Nm/A] " + " ".join(f"{x:.0f}" for x in robot.drive_gain))
+    lines.append("reflected rotor inertia [kg m^2] (not in the rigid-body model; the twin's truth holds it) "
+                 + " ".join(f"{x:.2f}" for x in robot.rotor_inertia))
     q, qd, qdd = random_states(robot, 2000, seed=0)
     y = torque_regressor(robot, q, qd, qdd)
     obs = observation_matrix(robot, q[:200], qd[:200], qdd[:200])

@@ -1,39 +1,18 @@
-"""Atomic file writes and the on-disk cache location (one place for both)."""
+"""Atomic writes of text and JSON results (built on :func:`benchmark.data.store.atomic_write_bytes`, the one
+atomic-write primitive of the project) and the repository root."""
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
+
+from benchmark.data.store import atomic_write_bytes
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-def cache_dir() -> Path:
-    """Cache root: ``$TORQUEBENCH_CACHE`` or ``<repo>/.cache`` (git-ignored)."""
-    path = Path(os.environ.get("TORQUEBENCH_CACHE", REPO_ROOT / ".cache"))
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and an atomic rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
+    atomic_write_bytes(Path(path), text.encode("utf-8"))
 
 
 def atomic_write_json(path: Path, obj: object) -> None:

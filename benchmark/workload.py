@@ -529,6 +529,7 @@ def write_summary(runner, results: dict) -> list[str]:
             paras.append(text)
     for key, nf in results.get("noise_floor", {}).items():
         if key.endswith(f"@{float(cfg['twin']['noise_scale']):g}"):
-            paras.append(f"Noise floor {key.split('@')[0]}: MAE of measured vs noise-free torque {nf['sum_mae']:.2f} Nm "
-                         "(six-joint sum); no predictor of the measured torque can be expected far below it.")
+            paras.append(f"Noise floor {key.split('@')[0]}: MAE of measured vs noise-free torque "
+                         f"{nf['sum_mae']:.2f} Nm (six-joint sum); no predictor of the measured torque can be "
+                         "expected far below it.")
     return paras
