@@ -53,8 +53,11 @@ class Unit:
 
 def enumerate_units(cfg: dict) -> list[Unit]:
     """Every unit the configuration asks for, main tables first (duplicates across groups removed)."""
+    from benchmark.workload import UR10E_SPLIT
+
+    twin = cfg["dataset"] == "twin"
     units: list[Unit] = []
-    for split in cfg["splits"]:
+    for split in cfg["splits"] if twin else [UR10E_SPLIT]:
         for task in cfg["tasks"]:
             for name in cfg["predictors"][task]:
                 for seed in cfg["seeds"]:
@@ -65,7 +68,7 @@ def enumerate_units(cfg: dict) -> list[Unit]:
         for w in ws["windows"]:
             for name in ws["predictors"]:
                 for seed in ws["seeds"]:
-                    units.append(Unit("window_sweep", ws["split"], ws["task"], name, seed, w,
+                    units.append(Unit("window_sweep", ws["split"] if twin else UR10E_SPLIT, ws["task"], name, seed, w,
                                       cfg["twin"]["noise_scale"], cfg["accel_filter"][ws["task"]]))
     ns = cfg["noise_sweep"]
     if ns["enabled"] and cfg["dataset"] == "twin":
