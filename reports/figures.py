@@ -24,49 +24,40 @@ def _in_sweep(r: dict, sw: dict) -> bool:
             and r["seed"] in sw["seeds"])
 
 
+def _sweep_figure(series: dict, xlabel: str, title: str, simulated: bool) -> plt.Figure:
+    """Sum MAE (mean +- std over seeds) against the swept quantity, one line per predictor (persistence bold)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, by_x in sorted(series.items()):
+        xs = sorted(by_x)
+        ax.errorbar(xs, [np.mean(by_x[x]) for x in xs], yerr=[np.std(by_x[x]) for x in xs], marker="o", capsize=3,
+                    label=name, lw=2.5 if name == "persistence" else 1.2)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("sum of six-joint MAE [Nm]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    _stamp(fig, simulated)
+    fig.tight_layout()
+    return fig
+
+
 def window_sweep(records: list[dict], sw: dict, simulated: bool) -> plt.Figure:
-    """Sum of six-joint MAE against window length, one line per predictor (the paper's Fig. 5), mean +- std."""
-    split, task = sw["split"], sw["task"]
+    """Sum of six-joint MAE against window length, one line per predictor (the paper's Fig. 5)."""
     series: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
         if _in_sweep(r, sw) and r["noise_scale"] == sw["noise_scale"]:
             series[r["predictor"]][r["window"]].append(r["metrics"]["all"]["sum_mae"])
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for name, by_w in sorted(series.items()):
-        ws = sorted(by_w)
-        m = np.array([np.mean(by_w[w]) for w in ws])
-        s = np.array([np.std(by_w[w]) for w in ws])
-        ax.errorbar(ws, m, yerr=s, marker="o", capsize=3, label=name)
-    ax.set_xlabel("window length [samples]")
-    ax.set_ylabel("sum of six-joint MAE [Nm]")
-    ax.set_title(f"Window sweep ({split}, {task})")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    _stamp(fig, simulated)
-    fig.tight_layout()
-    return fig
+    return _sweep_figure(series, "window length [samples]", f"Window sweep ({sw['split']}, {sw['task']})", simulated)
 
 
 def noise_sweep(records: list[dict], sw: dict, simulated: bool) -> plt.Figure:
     """Sum MAE against the twin's current-noise scale: where each learner overtakes persistence."""
-    split, task = sw["split"], sw["task"]
     series: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
         if _in_sweep(r, sw) and r["window"] == sw["window"]:
             series[r["predictor"]][r["noise_scale"]].append(r["metrics"]["all"]["sum_mae"])
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for name, by_s in sorted(series.items()):
-        xs = sorted(by_s)
-        ax.errorbar(xs, [np.mean(by_s[x]) for x in xs], yerr=[np.std(by_s[x]) for x in xs], marker="o", capsize=3,
-                    label=name, lw=2.5 if name == "persistence" else 1.2)
-    ax.set_xlabel("current-noise scale (x default)")
-    ax.set_ylabel("sum of six-joint MAE [Nm]")
-    ax.set_title(f"Noise sweep ({split}, {task})")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    _stamp(fig, simulated)
-    fig.tight_layout()
-    return fig
+    return _sweep_figure(series, "current-noise scale (x default)", f"Noise sweep ({sw['split']}, {sw['task']})",
+                         simulated)
 
 
 def mae_comparison(agg_rows: list[dict], split: str, task: str, predictors: list[str], simulated: bool) -> plt.Figure:
