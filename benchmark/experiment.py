@@ -116,6 +116,7 @@ class Runner:
         self.stage_times: dict[str, float] = {}
         self.simulated = cfg["dataset"] == "twin"
         self._data_cache: dict = {}
+        self.n_cached = 0  # units read from the cache (resumed) rather than computed in this run
 
     # --- stage timing --------------------------------------------------------------------------------------------
     def _stage(self, name: str, fn, *args, **kw):
@@ -145,6 +146,7 @@ class Runner:
             path = self.unit_path(unit, data.data_id)
             if self.resume and path.exists():
                 records.append(json.loads(path.read_text()))
+                self.n_cached += 1
                 continue
             rec = workload.run_unit(self, unit, data)
             atomic_write_json(path, rec)
@@ -180,7 +182,7 @@ class Runner:
             "config": self.cfg, "config_hash": config_mod.config_hash(self.cfg), "seeds": self.cfg["seeds"],
             "window": self.cfg["window"], "filters": self.cfg["accel_filter"], "started": started,
             "machine": machine_info(), "versions": versions(), "stage_times": self.stage_times,
-            "wall_s": time.perf_counter() - t_start,
+            "wall_s": time.perf_counter() - t_start, "units_total": len(records), "units_cached": self.n_cached,
         }
         atomic_write_json(self.out / "results.json", results)
         t0 = time.perf_counter()

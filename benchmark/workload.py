@@ -527,6 +527,26 @@ def write_summary(runner, results: dict) -> list[str]:
                              + ("holds here." if holds else "does not hold here: "
                                 + " < ".join(sorted(vals, key=vals.get)) + "."))
             paras.append(text)
+    ns = cfg["noise_sweep"]
+    if ns["enabled"] and runner.simulated:
+        sums: dict[str, dict[float, list[float]]] = {}
+        for r in results["records"]:
+            if (r["split"] == ns["split"] and r["task"] == ns["task"] and r["window"] == cfg["window"]
+                    and r["seed"] in ns["seeds"] and r["predictor"] in ns["predictors"]):
+                sums.setdefault(r["predictor"], {}).setdefault(r["noise_scale"], []).append(
+                    r["metrics"]["all"]["sum_mae"])
+        per = {s: float(np.mean(v)) for s, v in sums.get("persistence", {}).items()}
+        if per:
+            parts = []
+            for name, by_s in sorted(sums.items()):
+                if name == "persistence":
+                    continue
+                wins = [s for s in sorted(by_s) if s in per and np.mean(by_s[s]) < per[s]]
+                parts.append(f"{name} " + (f"below persistence at noise x{', x'.join(f'{s:g}' for s in wins)}"
+                                           if wins else "never below persistence"))
+            paras.append(f"Noise sweep ({ns['split']}, {ns['task']}, seeds {ns['seeds']}; persistence "
+                         + ", ".join(f"x{s:g}: {v:.2f} Nm" for s, v in sorted(per.items())) + "): "
+                         + "; ".join(parts) + ".")
     for key, nf in results.get("noise_floor", {}).items():
         if key.endswith(f"@{float(cfg['twin']['noise_scale']):g}"):
             paras.append(f"Noise floor {key.split('@')[0]}: MAE of measured vs noise-free torque "

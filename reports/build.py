@@ -67,7 +67,9 @@ def build(out_dir: Path) -> Path:
     title = Template(TEMPLATE.read_text()).safe_substitute(
         data_banner=banner, profile=run["profile"], dataset=run["dataset"], config_hash=run["config_hash"],
         seeds=run["seeds"], window=run["window"], filters=run["filters"], started=run["started"],
-        wall_time=f"{run['wall_s']:.0f} s", machine=run["machine"], versions=run["versions"],
+        wall_time=f"{run['wall_s']:.0f} s ({run.get('units_cached', 0)} of {run.get('units_total', 0)} units "
+                  "resumed from the cache of an earlier run, whose time is not included)"
+        if run.get("units_cached") else f"{run['wall_s']:.0f} s", machine=run["machine"], versions=run["versions"],
         stage_times=stage_times or "  -")
     pdf_path = out_dir / "benchmark.pdf"
     tmp = out_dir / ".benchmark.pdf.tmp"
