@@ -183,6 +183,7 @@ class Runner:
             "window": self.cfg["window"], "filters": self.cfg["accel_filter"], "started": started,
             "machine": machine_info(), "versions": versions(), "stage_times": self.stage_times,
             "wall_s": time.perf_counter() - t_start, "units_total": len(records), "units_cached": self.n_cached,
+            "units_compute_s": float(sum(r.get("fit_s", 0.0) + r.get("predict_s", 0.0) for r in records)),
         }
         atomic_write_json(self.out / "results.json", results)
         t0 = time.perf_counter()

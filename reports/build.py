@@ -64,6 +64,9 @@ def build(out_dir: Path) -> Path:
     banner = ("ALL NUMBERS BELOW COME FROM SIMULATED DATA (the CURA6 twin), not from a real robot."
               if simulated else f"Measured data: {run['dataset']}.")
     stage_times = "\n".join(f"  {k:<22} {v:8.1f} s" for k, v in run.get("stage_times", {}).items())
+    if "units_compute_s" in run:
+        stage_times += (f"\n  fit + predict time summed over all {run['units_total']} units (resumed ones included): "
+                        f"{run['units_compute_s']:.0f} s")
     title = Template(TEMPLATE.read_text()).safe_substitute(
         data_banner=banner, profile=run["profile"], dataset=run["dataset"], config_hash=run["config_hash"],
         seeds=run["seeds"], window=run["window"], filters=run["filters"], started=run["started"],
@@ -78,7 +81,7 @@ def build(out_dir: Path) -> Path:
         summary = "\n".join(textwrap.fill(p, 140) for p in res.get("summary", []))
         _text_page(pdf, summary or "(no summary)", "Comparison (written automatically from the numbers)", 8)
         if "twin_summary" in res:
-            _text_page(pdf, res["twin_summary"], "Data: the CURA6 twin (simulated)", 7)
+            _text_page(pdf, res["twin_summary"], "Data: the CURA6 twin (simulated)", 5.8)
         for tab in res.get("tables", []):
             df = pd.read_csv(out_dir / tab["csv"], dtype=str, keep_default_na=False)
             _table_page(pdf, df, tab["caption"], banner if simulated else "")
