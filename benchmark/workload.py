@@ -268,7 +268,8 @@ def excitation_stage(runner) -> dict:
     q, qd, qdd = res.sample(t)
     d = res.to_dict()
     return {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist(), "cond": float(d["cond"]),
-            "cond_random": [float(c) for c in d.get("cond_random", [])], "harmonics": ex["harmonics"],
+            "cond_random": [float(c) for c in d.get("random_conds", [])], "cond_dense": float(d["cond_dense"]),
+            "limits_dense": d.get("limits_dense"), "harmonics": ex["harmonics"],
             "criterion": ex["criterion"], "file": str(path.relative_to(runner.out))}
 
 
