@@ -115,7 +115,6 @@ class Runner:
         self.log = log
         self.stage_times: dict[str, float] = {}
         self.simulated = cfg["dataset"] == "twin"
-        self._data_cache: dict = {}
         self.n_cached = 0  # units read from the cache (resumed) rather than computed in this run
 
     # --- stage timing --------------------------------------------------------------------------------------------
