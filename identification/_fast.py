@@ -397,38 +397,32 @@ def _inputs(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray,
             np.ascontiguousarray(qd, dtype=np.float64), np.ascontiguousarray(qdd, dtype=np.float64))
 
 
+def _run(lib: ctypes.CDLL, name: str, chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, shape_of, *extra
+         ) -> np.ndarray:
+    """Call kernel ``name`` on a batch; ``shape_of(n_samples, n)`` gives the output shape."""
+    n = chain.n
+    if n > MAX_JOINTS:
+        raise ValueError(f"compiled regressor supports up to {MAX_JOINTS} joints, got {n}")
+    rot, pos, axis, grav = _chain_arrays(chain)
+    cq, sq, qd, qdd = _inputs(q, qd, qdd)
+    out = np.empty(shape_of(cq.shape[0], n))
+    rc = getattr(lib, name)(n, cq.shape[0], _ptr(rot), _ptr(pos), _ptr(axis), _ptr(grav), _ptr(cq), _ptr(sq),
+                            _ptr(qd), _ptr(qdd), _ptr(out), *extra)
+    if rc != 0:
+        raise RuntimeError(f"{name} failed with code {rc}")
+    return out
+
+
 def torque_regressor(lib: ctypes.CDLL, chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                      extra_cols: int = 0) -> np.ndarray:
     """Torque regressor (N, n, 10n + extra_cols) [columns in the units of the parameters]; extra columns uninitialised.
 
     ``q`` [rad], ``qd`` [rad/s], ``qdd`` [rad/s^2]: C-contiguous float64 (N, n).
     """
-    n = chain.n
-    if n > MAX_JOINTS:
-        raise ValueError(f"compiled regressor supports up to {MAX_JOINTS} joints, got {n}")
-    rot, pos, axis, grav = _chain_arrays(chain)
-    cq, sq, qd, qdd = _inputs(q, qd, qdd)
-    n_s = cq.shape[0]
-    ld = 10 * n + extra_cols
-    y = np.empty((n_s, n, ld))
-    rc = lib.tb_torque_regressor(n, n_s, _ptr(rot), _ptr(pos), _ptr(axis), _ptr(grav), _ptr(cq), _ptr(sq),
-                                 _ptr(qd), _ptr(qdd), _ptr(y), ld)
-    if rc != 0:
-        raise RuntimeError(f"tb_torque_regressor failed with code {rc}")
-    return y
+    ld = 10 * chain.n + extra_cols
+    return _run(lib, "tb_torque_regressor", chain, q, qd, qdd, lambda n_s, n: (n_s, n, ld), ld)
 
 
 def observation_matrix(lib: ctypes.CDLL, chain, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """Stacked observation matrix (N, 6n, 10n): wrench rows ``[f; n]`` [N, Nm] per unit parameter."""
-    n = chain.n
-    if n > MAX_JOINTS:
-        raise ValueError(f"compiled regressor supports up to {MAX_JOINTS} joints, got {n}")
-    rot, pos, axis, grav = _chain_arrays(chain)
-    cq, sq, qd, qdd = _inputs(q, qd, qdd)
-    n_s = cq.shape[0]
-    out = np.empty((n_s, 6 * n, 10 * n))
-    rc = lib.tb_observation_matrix(n, n_s, _ptr(rot), _ptr(pos), _ptr(axis), _ptr(grav), _ptr(cq), _ptr(sq),
-                                   _ptr(qd), _ptr(qdd), _ptr(out))
-    if rc != 0:
-        raise RuntimeError(f"tb_observation_matrix failed with code {rc}")
-    return out
+    return _run(lib, "tb_observation_matrix", chain, q, qd, qdd, lambda n_s, n: (n_s, 6 * n, 10 * n))
