@@ -1,6 +1,7 @@
 """Benchmark configuration: profiles ``quick`` and ``paper`` (JSON files in ``benchmark/profiles/``), user files and
 ``--set key=value`` overrides. Every key is documented in ``benchmark/profiles/README.md``; unknown keys are rejected
-with a message that names the key, where it came from, and the valid keys at that level.
+with a message that names the key, where it came from, and the valid keys at that level; every value is checked
+(:func:`validate`) before any stage runs.
 
 ``paper.json`` holds the complete key set (it is the schema); other profiles override parts of it.
 """
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -54,11 +56,19 @@ def _merge(base: dict, over: dict, source: str, prefix: str = "") -> dict:
     return out
 
 
-def _parse_value(text: str) -> Any:
+_BARE_WORD = re.compile(r"^[A-Za-z_][A-Za-z0-9_./-]*$")
+
+
+def _parse_value(text: str, assignment: str = "") -> Any:
+    """JSON, or a bare word (letters, digits, ``_ . / -``, not starting with a digit) as a string; anything else that
+    is not valid JSON is an error (a typo must not silently become a string)."""
     try:
         return json.loads(text)
-    except json.JSONDecodeError:
-        return text
+    except json.JSONDecodeError as exc:
+        if _BARE_WORD.match(text.strip()) and text.strip() not in ("true", "false", "null"):
+            return text.strip()
+        raise ConfigError(f"--set {assignment}: value {text!r} is not valid JSON ({exc.msg} at column {exc.colno}); "
+                          "quote strings that are not single words, e.g. key='\"a b\"'") from exc
 
 
 def apply_override(cfg: dict, assignment: str, base: dict) -> dict:
@@ -72,7 +82,9 @@ def apply_override(cfg: dict, assignment: str, base: dict) -> dict:
     for p in parts[:-1]:
         cur[p] = {}
         cur = cur[p]
-    cur[parts[-1]] = _parse_value(text)
+    if not all(parts):
+        raise ConfigError(f"override {assignment!r}: empty key part in {key!r}")
+    cur[parts[-1]] = _parse_value(text, assignment)
     return _merge(cfg, nested, f"--set {assignment}")
 
 
@@ -87,28 +99,181 @@ def load(profile: str = "quick", path: str | Path | None = None, overrides: list
     else:
         raise ConfigError(f"unknown profile {profile!r}; available: {', '.join(profiles())} (or a path to a .json)")
     if path is not None:
-        cfg = _merge(cfg, _load_json(Path(path)), str(path))
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"--config {p}: no such file" + (" (it is a directory)" if p.is_dir() else ""))
+        cfg = _merge(cfg, _load_json(p), str(p))
     for o in overrides or []:
         cfg = apply_override(cfg, o, base)
     validate(cfg)
     return cfg
 
 
+# --- value checks -------------------------------------------------------------------------------------------------
+def _bad(key: str, value: Any, allowed: str) -> ConfigError:
+    return ConfigError(f"config key {key!r} = {value!r}: expected {allowed}")
+
+
+def _int(key: str, v: Any, lo: int | None = None, hi: int | None = None, null: bool = False) -> None:
+    if v is None and null:
+        return
+    if not isinstance(v, int) or isinstance(v, bool) or (lo is not None and v < lo) or (hi is not None and v > hi):
+        rng = f" in {lo}..{hi}" if hi is not None else (f" >= {lo}" if lo is not None else "")
+        raise _bad(key, v, f"an integer{rng}" + (" or null" if null else ""))
+
+
+def _num(key: str, v: Any, lo: float | None = None, hi: float | None = None, strict_lo: bool = False) -> None:
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v == v
+    if ok and lo is not None:
+        ok = v > lo if strict_lo else v >= lo
+    if ok and hi is not None:
+        ok = v <= hi
+    if not ok:
+        bound = f" {'>' if strict_lo else '>='} {lo}" if lo is not None else ""
+        raise _bad(key, v, f"a number{bound}" + (f" and <= {hi}" if hi is not None else ""))
+
+
+def _bool(key: str, v: Any) -> None:
+    if not isinstance(v, bool):
+        raise _bad(key, v, "true or false")
+
+
+def _choice(key: str, v: Any, allowed: list[str] | tuple[str, ...]) -> None:
+    if v not in allowed:
+        raise _bad(key, v, "one of " + ", ".join(map(str, allowed)))
+
+
+def _list(key: str, v: Any, allowed: list[str] | tuple[str, ...] | None = None, nonempty: bool = True) -> None:
+    if not isinstance(v, list) or (nonempty and not v):
+        raise _bad(key, v, ("a non-empty " if nonempty else "a ") + "JSON list" + (
+            f" of {', '.join(map(str, allowed))}" if allowed else ""))
+    if allowed is not None:
+        for x in v:
+            if x not in allowed:
+                raise _bad(key, v, f"a list of {', '.join(map(str, allowed))} (unknown entry {x!r})")
+
+
 def validate(cfg: dict) -> None:
-    """Value checks that a key-set check cannot do."""
-    if cfg["dataset"] not in ("twin", "ur10e"):
-        raise ConfigError(f"config key 'dataset' must be 'twin' or 'ur10e', got {cfg['dataset']!r}")
+    """Every value of the configuration, before any stage runs: types, ranges, names (predictors, splits, tasks,
+    datasets), predictor options against the predictor's own parameters, dataset settings against the dataset's own
+    configuration. Raises :class:`ConfigError` naming the key, the value and what is allowed."""
+    from benchmark import datasets
+    from benchmark.data.windows import TASKS, WINDOW_RANGE
+    from learners.registry import REGISTRY, TASKS_OF
+    from learners.train import DEVICES, LR_SCHEDULES
+
+    if not isinstance(cfg["dataset"], str):
+        raise _bad("dataset", cfg["dataset"], f"one of {', '.join(datasets.names())} or a dataset folder")
+    try:
+        ds = datasets.get(cfg["dataset"])
+    except ValueError as exc:
+        raise ConfigError(f"config key 'dataset': {exc}") from exc
+    _choice("executor", cfg["executor"], ("serial", "local"))
+    _list("tasks", cfg["tasks"], TASKS)
+    _list("seeds", cfg["seeds"])
+    for s in cfg["seeds"]:
+        _int("seeds", s, 0)
+    lo, hi = WINDOW_RANGE
+    _int("window", cfg["window"], lo, hi)
+    for task, f in cfg["accel_filter"].items():
+        _choice(f"accel_filter.{task}", task, TASKS)
+        _choice(f"accel_filter.{task}", f, ("causal", "zero_phase"))
+    for task in TASKS:
+        if task not in cfg["accel_filter"]:
+            raise ConfigError(f"config key 'accel_filter' has no entry for task {task!r}")
+    _num("preprocess.cutoff_hz", cfg["preprocess"]["cutoff_hz"], 0.0, strict_lo=True)
+    if not isinstance(cfg["predictors"], dict):
+        raise _bad("predictors", cfg["predictors"], "an object task -> list of predictor names")
     for task in cfg["tasks"]:
-        if task not in ("forecast", "inverse_dynamics"):
-            raise ConfigError(f"config key 'tasks' holds unknown task {task!r}; expected forecast, inverse_dynamics")
-    if not cfg["seeds"] or not all(isinstance(s, int) for s in cfg["seeds"]):
-        raise ConfigError(f"config key 'seeds' must be a non-empty list of integers, got {cfg['seeds']!r}")
-    w = cfg["window"]
-    if not isinstance(w, int) or not 2 <= w <= 64:
-        raise ConfigError(f"config key 'window' must be an integer in 2..64, got {w!r}")
-    for f in cfg["accel_filter"].values():
-        if f not in ("causal", "zero_phase"):
-            raise ConfigError(f"config key 'accel_filter' values must be 'causal' or 'zero_phase', got {f!r}")
+        names = cfg["predictors"].get(task)
+        _list(f"predictors.{task}", names, list(REGISTRY))
+        bad = [n for n in names if task not in TASKS_OF[n]]
+        if bad:
+            raise ConfigError(f"config key 'predictors.{task}': {bad} do not support task {task!r}")
+        if task.startswith("forecast") and "persistence" not in names:
+            raise ConfigError(f"config key 'predictors.{task}' must hold 'persistence': the honest floor of a "
+                              "forecast table is always one of its rows")
+    tr = cfg["training"]
+    _int("training.max_epochs", tr["max_epochs"], 1)
+    _int("training.patience", tr["patience"], 1)
+    _num("training.min_rel_improvement", tr["min_rel_improvement"], 0.0)
+    _num("training.lr", tr["lr"], 0.0, strict_lo=True)
+    _int("training.batch_size", tr["batch_size"], 1)
+    _int("training.max_train_windows", tr["max_train_windows"], 1, null=True)
+    _int("training.epoch_windows", tr["epoch_windows"], 1, null=True)
+    _int("training.max_val_windows", tr["max_val_windows"], 1, null=True)
+    _choice("training.lr_schedule", tr["lr_schedule"], LR_SCHEDULES)
+    _int("training.n_threads", tr["n_threads"], 1, null=True)
+    _bool("training.progress", tr["progress"])
+    _int("training.max_identification_samples", tr["max_identification_samples"], 100, null=True)
+    _choice("training.device", tr["device"], DEVICES)
+    if not isinstance(cfg["predictor_options"], dict):
+        raise _bad("predictor_options", cfg["predictor_options"], "an object predictor -> {option: value}")
+    for name, opts in cfg["predictor_options"].items():
+        if name not in REGISTRY:
+            raise ConfigError(f"config key 'predictor_options.{name}': unknown predictor; valid: "
+                              f"{', '.join(REGISTRY)}")
+        if not isinstance(opts, dict):
+            raise _bad(f"predictor_options.{name}", opts, "an object {option: value}")
+        valid = set(REGISTRY[name][0]._param_names()) - {"robot", "progress", "seed"}
+        bad = sorted(set(opts) - valid)
+        if bad:
+            raise ConfigError(f"config key 'predictor_options.{name}': unknown option(s) {bad}; valid: "
+                              f"{sorted(valid)}")
+    tw = cfg["twin"]
+    _int("twin.seed", tw["seed"], 0)
+    _num("twin.noise_scale", tw["noise_scale"], 0.0)
+    so = cfg["split_options"]
+    _int("split_options.n_train", so["n_train"], 2)
+    _int("split_options.n_test", so["n_test"], 1)
+    _choice("split_options.val_by", so["val_by"], ("clip", "block"))
+    splits = ds.split_names(cfg) if ds.name != "twin" else None
+    if ds.name == "twin":
+        from benchmark.data.splits import SETS
+
+        _list("splits", cfg["splits"], list(SETS))
+        splits = cfg["splits"]
+    for kind in ("window_sweep", "noise_sweep"):
+        sw = cfg[kind]
+        _bool(f"{kind}.enabled", sw["enabled"])
+        if not sw["enabled"]:
+            continue
+        if sw["split"] not in splits and ds.name == "twin":
+            raise _bad(f"{kind}.split", sw["split"], f"one of the run's splits {splits}")
+        _choice(f"{kind}.task", sw["task"], cfg["tasks"])
+        _list(f"{kind}.predictors", sw["predictors"], list(REGISTRY))
+        bad = [n for n in sw["predictors"] if sw["task"] not in TASKS_OF[n]]
+        if bad:
+            raise ConfigError(f"config key '{kind}.predictors': {bad} do not support task {sw['task']!r}")
+        _list(f"{kind}.seeds", sw["seeds"])
+    _list("window_sweep.windows", cfg["window_sweep"]["windows"])
+    for w in cfg["window_sweep"]["windows"]:
+        _int("window_sweep.windows", w, lo, hi)
+    _list("noise_sweep.scales", cfg["noise_sweep"]["scales"])
+    for x in cfg["noise_sweep"]["scales"]:
+        _num("noise_sweep.scales", x, 0.0)
+    pp = cfg["paper_preprocessing"]
+    _bool("paper_preprocessing.enabled", pp["enabled"])
+    _list("paper_preprocessing.tasks", pp["tasks"], TASKS, nonempty=False)
+    _list("paper_preprocessing.predictors", pp["predictors"], list(REGISTRY), nonempty=False)
+    ex = cfg["excitation"]
+    _bool("excitation.enabled", ex["enabled"])
+    _int("excitation.harmonics", ex["harmonics"], 1, 20)
+    _num("excitation.period_s", ex["period_s"], 0.0, strict_lo=True)
+    _int("excitation.n_grid", ex["n_grid"], 10)
+    _int("excitation.starts", ex["starts"], 1)
+    _choice("excitation.criterion", ex["criterion"], ("cond", "logdet"))
+    _int("excitation.max_iter", ex["max_iter"], 1)
+    _num("excitation.time_limit_s", ex["time_limit_s"], 0.0, strict_lo=True)
+    _int("excitation.n_random", ex["n_random"], 0)
+    idc = cfg["identification"]
+    _bool("identification.enabled", idc["enabled"])
+    _int("identification.periods", idc["periods"], 1)
+    _num("identification.payload_kg", idc["payload_kg"], 0.0, strict_lo=True)
+    trc = cfg["traces"]
+    _int("traces.samples", trc["samples"], 1)
+    _list("traces.predictors", trc["predictors"], list(REGISTRY), nonempty=False)
+    ds.check_config(cfg)
 
 
 def config_hash(obj: Any) -> str:

@@ -1,12 +1,21 @@
-"""The benchmark run: units of work, their cache, resume, and the stages that feed the report.
+"""The benchmark run: units of work, their cache, resume, the executor, and the stages that feed the report.
 
 Stages, in order (data flows one way): dataset -> excitation design -> identification -> predictors on each split,
-task and seed (the main tables) -> window sweep -> noise sweep -> tables -> figures and PDF.
+task and seed (the main tables) -> window sweep -> noise sweep -> paper-preprocessing rows -> tables -> figures and
+PDF. The stage code lives in :mod:`benchmark.stages`; dataset facts come from the plugin (:mod:`benchmark.datasets`).
 
-A *unit* is one predictor trained with one seed on one split/task/window/noise scale and evaluated on that split's
-test windows. Its result is a JSON file in ``<out>/units/`` named by the hash of everything that determines it
-(unit key, training budget, predictor options, dataset manifest, code version). A rerun skips every unit whose file
-exists, so an interrupted benchmark resumes from what it finished; all files are written atomically.
+A *unit* is one predictor trained with one seed on one split/task/window/noise scale/filter and evaluated on that
+split's test windows. Its result is a checked JSON record (:mod:`benchmark.cache`) in ``<out>/units/`` named by the
+hash of everything that determines it: the unit, the training settings, the predictor options, the dataset id, the
+longest window of the run (it decides the evaluated samples), the acceleration filter's cut-off and the hash of the
+source code the unit runs. A rerun reuses every record that is whole and belongs to its unit (a truncated, foreign or
+edited one is named, discarded and recomputed), so an interrupted benchmark resumes from what it finished. Failed
+units are never cached and never results: they are reported, the other units go on, and the run exits non-zero.
+
+Executors (``--executor``, config key ``executor``): ``serial`` (one process) or ``local`` (default: a process pool,
+one worker per CPU, one torch thread per worker). Workers only compute; the driver alone writes the unit files. A
+worker that dies mid-unit (e.g. killed) gets its unit retried once, then marked failed. Per-unit numbers do not
+depend on the executor: every unit trains with ``training.n_threads`` threads (1 by default) whichever runs it.
 
 Honesty rules enforced here: within one (split, task, window, noise scale) every predictor is scored on the same
 test windows; targets of all windows start at the same sample of each clip (the longest window of the sweep), so
@@ -16,7 +25,6 @@ the window sweep compares equal samples too; persistence is always a row of the 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -27,18 +35,20 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from benchmark import cache as cache_mod
 from benchmark import config as config_mod
+from benchmark.stages.windows import max_window
 from benchmark.store import REPO_ROOT, atomic_write_json
 
-CODE_VERSION = "1"  # bump when a change invalidates cached unit results
 DEFAULT_OUT = REPO_ROOT / "reports" / "out"
+EXECUTORS = ("serial", "local")
 
 
 @dataclass(frozen=True)
 class Unit:
-    """One predictor x seed x split x task x window x noise scale."""
+    """One predictor x seed x split x task x window x noise scale x acceleration filter."""
 
-    group: str  # "main" | "window_sweep" | "noise_sweep"
+    group: str  # "main" | "window_sweep" | "noise_sweep" | "paper_filter"
     split: str
     task: str
     predictor: str
@@ -50,33 +60,48 @@ class Unit:
     def key(self) -> dict:
         return asdict(self)
 
+    def label(self) -> str:
+        return (f"{self.split[:22]} {self.task[:16]} {self.predictor} s{self.seed} w{self.window} "
+                f"x{self.noise_scale:g}" + ("" if self.group != "paper_filter" else f" {self.filter}"))
 
-def enumerate_units(cfg: dict) -> list[Unit]:
+
+def enumerate_units(cfg: dict, dataset=None) -> list[Unit]:
     """Every unit the configuration asks for, main tables first (duplicates across groups removed)."""
-    from benchmark.workload import UR10E_SPLIT
+    from benchmark import datasets
 
-    twin = cfg["dataset"] == "twin"
+    ds = dataset or datasets.get(cfg["dataset"])
+    splits = ds.split_names(cfg)
+    default = ds.default_split(cfg)
+    s0 = float(cfg["twin"]["noise_scale"])
     units: list[Unit] = []
-    for split in cfg["splits"] if twin else [UR10E_SPLIT]:
+    for split in splits:
         for task in cfg["tasks"]:
             for name in cfg["predictors"][task]:
                 for seed in cfg["seeds"]:
-                    units.append(Unit("main", split, task, name, seed, cfg["window"], cfg["twin"]["noise_scale"],
-                                      cfg["accel_filter"][task]))
+                    units.append(Unit("main", split, task, name, seed, cfg["window"], s0, cfg["accel_filter"][task]))
     ws = cfg["window_sweep"]
     if ws["enabled"]:
         for w in ws["windows"]:
             for name in ws["predictors"]:
                 for seed in ws["seeds"]:
-                    units.append(Unit("window_sweep", ws["split"] if twin else UR10E_SPLIT, ws["task"], name, seed, w,
-                                      cfg["twin"]["noise_scale"], cfg["accel_filter"][ws["task"]]))
+                    units.append(Unit("window_sweep", ws["split"] if ws["split"] in splits else default, ws["task"],
+                                      name, seed, w, s0, cfg["accel_filter"][ws["task"]]))
     ns = cfg["noise_sweep"]
-    if ns["enabled"] and cfg["dataset"] == "twin":
+    if ns["enabled"] and len(ds.variants(cfg)) > 1:
         for s in ns["scales"]:
             for name in ns["predictors"]:
                 for seed in ns["seeds"]:
                     units.append(Unit("noise_sweep", ns["split"], ns["task"], name, seed, cfg["window"], float(s),
                                       cfg["accel_filter"][ns["task"]]))
+    pp = cfg["paper_preprocessing"]
+    if pp["enabled"]:
+        for split in splits:
+            for task in pp["tasks"]:
+                if task not in cfg["tasks"] or cfg["accel_filter"][task] == "zero_phase":
+                    continue
+                for name in pp["predictors"]:
+                    for seed in cfg["seeds"]:
+                        units.append(Unit("paper_filter", split, task, name, seed, cfg["window"], s0, "zero_phase"))
     seen, out = set(), []
     for u in units:
         k = (u.split, u.task, u.predictor, u.seed, u.window, u.noise_scale, u.filter)
@@ -84,11 +109,6 @@ def enumerate_units(cfg: dict) -> list[Unit]:
             seen.add(k)
             out.append(u)
     return out
-
-
-def max_window(cfg: dict) -> int:
-    ws = cfg["window_sweep"]
-    return max([cfg["window"]] + (list(ws["windows"]) if ws["enabled"] else []))
 
 
 def machine_info() -> str:
@@ -105,17 +125,65 @@ def versions() -> str:
             f"casadi {casadi.__version__}, cvxpy {cvxpy.__version__}")
 
 
+# --- the executor's worker side ----------------------------------------------------------------------------------
+_RUNNER = None  # the runner a forked worker inherits
+
+
+def _worker_init() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    os.environ["OMP_NUM_THREADS"] = "1"
+
+
+def _work(unit: Unit) -> dict:
+    from benchmark.stages import units as units_stage
+    from benchmark.stages.windows import data_for
+
+    runner = _RUNNER
+    t0 = time.perf_counter()
+    rec = units_stage.run_unit(runner, unit, data_for(runner, unit))
+    rec["wall_s"] = time.perf_counter() - t0
+    return rec
+
+
 class Runner:
     """Runs the stages of one configuration into ``out_dir``."""
 
-    def __init__(self, cfg: dict, out_dir: Path = DEFAULT_OUT, resume: bool = True, log=print) -> None:
+    def __init__(self, cfg: dict, out_dir: Path = DEFAULT_OUT, resume: bool = True, log=print,
+                 executor: str | None = None, workers: int | None = None) -> None:
+        from benchmark import datasets
+
         self.cfg = cfg
         self.out = Path(out_dir)
         self.resume = resume
         self.log = log
+        self.executor = executor or cfg["executor"]
+        if self.executor not in EXECUTORS:
+            raise config_mod.ConfigError(f"executor {self.executor!r}; expected one of {', '.join(EXECUTORS)}")
+        self.workers = workers
         self.stage_times: dict[str, float] = {}
-        self.simulated = cfg["dataset"] == "twin"
+        self.dataset = datasets.get(cfg["dataset"])
+        self.simulated = self.dataset.simulated
         self.n_cached = 0  # units read from the cache (resumed) rather than computed in this run
+        self.n_failed = 0
+        self._robot = None
+
+    @property
+    def robot(self):
+        """The dataset's nominal model (the classical predictors' prior), built once."""
+        if self._robot is None:
+            self._robot = self.dataset.robot(self.cfg)
+        return self._robot
+
+    @property
+    def trace_split(self) -> str:
+        split = self.cfg["traces"]["split"]
+        return split if split in self.dataset.split_names(self.cfg) else self.dataset.default_split(self.cfg)
+
+    @staticmethod
+    def code_version(sources: tuple[str, ...] = cache_mod.UNIT_SOURCES) -> str:
+        return cache_mod.code_version(tuple(sources))
 
     # --- stage timing --------------------------------------------------------------------------------------------
     def _stage(self, name: str, fn, *args, **kw):
@@ -126,67 +194,152 @@ class Runner:
         return out
 
     # --- units -----------------------------------------------------------------------------------------------------
-    def unit_path(self, unit: Unit, data_id: str) -> Path:
-        from benchmark import workload
+    def unit_ident(self, unit: Unit) -> dict:
+        """Everything that decides a unit's numbers (its cache key)."""
+        from benchmark.stages.units import predictor_options
 
-        ident = {"unit": unit.key(), "training": self.cfg["training"], "data": data_id, "code": CODE_VERSION,
-                 "options": workload.predictor_options(self.cfg, unit.predictor)}
-        return self.out / "units" / f"{config_mod.config_hash(ident)}.json"
+        training = {k: v for k, v in self.cfg["training"].items() if k != "progress"}
+        return {"unit": unit.key(), "training": training, "data": self.data_ids[unit.noise_scale],
+                "w_max": max_window(self.cfg), "cutoff_hz": self.dataset.cutoff_hz(self.cfg),
+                "code": self.code_version(), "options": predictor_options(self.cfg, unit.predictor)}
+
+    def unit_path(self, unit: Unit) -> Path:
+        return self.out / "units" / f"{config_mod.config_hash(self.unit_ident(unit))}.json"
+
+    def _finish(self, unit: Unit, rec: dict, bar) -> dict:
+        if rec.get("status") == "failed":
+            self.n_failed += 1
+            self.log(f"unit FAILED: {unit.label()}: {rec.get('failure')}")
+        else:
+            cache_mod.save_checked(self.unit_path(unit), self.unit_ident(unit), rec)
+            self.log(f"unit done: {unit.label()} [{rec.get('status')}] sum MAE "
+                     f"{rec['metrics']['all']['sum_mae']:.3f} Nm in {rec.get('wall_s', 0.0):.1f} s")
+        bar.update(1)
+        bar.set_postfix_str(f"failed {self.n_failed}")
+        return rec
 
     def run_units(self, units: list[Unit]) -> list[dict]:
-        from benchmark import workload
+        global _RUNNER
+        records: dict[int, dict] = {}
+        todo: list[int] = []
+        for i, unit in enumerate(units):
+            if self.resume:
+                rec = cache_mod.load_checked(self.unit_path(unit), self.unit_ident(unit), self.log)
+                if rec is not None:
+                    records[i] = rec
+                    self.n_cached += 1
+                    continue
+            todo.append(i)
+        self.log(f"{len(units)} units: {self.n_cached} from the cache, {len(todo)} to compute "
+                 f"({self.executor} executor)")
+        bar = tqdm(total=len(units), initial=self.n_cached, desc="units", unit="unit", file=sys.stderr,
+                   dynamic_ncols=True)
+        try:
+            if self.executor == "serial" or len(todo) <= 1:
+                for i in todo:
+                    bar.set_description_str(units[i].label()[:60])
+                    _RUNNER = self
+                    records[i] = self._finish(units[i], _work(units[i]), bar)
+            else:
+                records.update(self._run_pool(units, todo, bar))
+        finally:
+            bar.close()
+            _RUNNER = None
+        return [records[i] for i in range(len(units))]
 
-        records = []
-        bar = tqdm(units, desc="units", unit="unit", file=sys.stderr, dynamic_ncols=True)
-        for unit in bar:
-            bar.set_postfix_str(f"{unit.split[:18]} {unit.task[:8]} {unit.predictor} s{unit.seed} w{unit.window}"
-                                f" x{unit.noise_scale:g}")
-            data = workload.data_for(self, unit)
-            path = self.unit_path(unit, data.data_id)
-            if self.resume and path.exists():
-                records.append(json.loads(path.read_text()))
-                self.n_cached += 1
-                continue
-            rec = workload.run_unit(self, unit, data)
-            atomic_write_json(path, rec)
-            records.append(rec)
-        return records
+    def _run_pool(self, units: list[Unit], todo: list[int], bar) -> dict[int, dict]:
+        """A fork-based process pool; a dead worker's units are retried once, then failed."""
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        global _RUNNER
+        _RUNNER = self
+        n = self.workers or max(1, min(len(todo), _available_cpus()))
+        attempts = dict.fromkeys(todo, 0)
+        out: dict[int, dict] = {}
+        pending = list(todo)
+        ctx = mp.get_context("fork")
+        while pending:
+            pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
+            futs = {}
+            try:
+                for i in pending:
+                    attempts[i] += 1
+                    futs[pool.submit(_work, units[i])] = i
+                broken: list[int] = []
+                left = set(futs)
+                while left:
+                    done, left = wait(left, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        i = futs[f]
+                        try:
+                            out[i] = self._finish(units[i], f.result(), bar)
+                        except BrokenProcessPool:
+                            broken.append(i)
+                pending = []
+                for i in broken:
+                    if attempts[i] >= 2:
+                        rec = {**units[i].key(), "status": "failed", "simulated": self.simulated,
+                               "failure": "worker process died twice while running this unit (killed or crashed)"}
+                        out[i] = self._finish(units[i], rec, bar)
+                    else:
+                        self.log(f"worker died; retrying {units[i].label()}")
+                        pending.append(i)
+            except KeyboardInterrupt:
+                pool.shutdown(wait=False, cancel_futures=True)
+                for p in list(getattr(pool, "_processes", {}).values()):
+                    p.terminate()
+                raise
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+        return out
 
     # --- the whole run -------------------------------------------------------------------------------------------
     def run(self) -> Path:
-        from benchmark import workload
+        with cache_mod.RunLock(self.out, self.log):
+            return self._run()
+
+    def _run(self) -> Path:
+        from benchmark.stages import identification as ident_stage
+        from benchmark.stages import summary as summary_stage
+        from benchmark.stages import tabulate
         from reports.build import build
 
         t_start = time.perf_counter()
         started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
         self.out.mkdir(parents=True, exist_ok=True)
-        results: dict = {}
-        self._stage("dataset", workload.prepare_dataset, self)
-        if self.simulated:
-            results["twin_summary"] = workload.dataset_summary(self)
+        (self.out / "results.json").unlink(missing_ok=True)  # never a stale result beside a run in progress
+        results: dict = {"dataset": self.dataset.describe()}
+        self._stage("dataset", self._load_dataset)
+        summ = self.dataset.summary(self)
+        if summ:
+            results["twin_summary" if self.simulated else "dataset_summary"] = summ
         if self.cfg["excitation"]["enabled"]:
-            results["excitation"] = self._stage("excitation", workload.excitation_stage, self)
+            results["excitation"] = self._stage("excitation", ident_stage.excitation_stage, self)
         if self.cfg["identification"]["enabled"]:
-            results["identification"] = self._stage("identification", workload.identification_stage, self)
-        units = enumerate_units(self.cfg)
+            results["identification"] = self._stage("identification", ident_stage.identification_stage, self)
+        units = enumerate_units(self.cfg, self.dataset)
         self.log(f"{len(units)} units of work ({sum(u.group == 'main' for u in units)} for the main tables)")
         records = self._stage("predictors", self.run_units, units)
         results["records"] = records
-        results["noise_floor"] = workload.noise_floors(self)
-        self._stage("tables", workload.tables_stage, self, results)
-        results["traces"] = self._stage("traces", workload.traces_stage, self)
-        results["summary"] = workload.write_summary(self, results)
+        results["noise_floor"] = tabulate.noise_floors(self)
+        self._stage("tables", tabulate.tables_stage, self, results)
+        results["traces"] = self._stage("traces", tabulate.traces_stage, self, records)
+        results["summary"] = summary_stage.write_summary(self, results)
         results["run"] = {
             "profile": self.cfg["profile"], "dataset": self.cfg["dataset"], "simulated": self.simulated,
-            "config": self.cfg, "config_hash": config_mod.config_hash(self.cfg), "seeds": self.cfg["seeds"],
-            "window": self.cfg["window"], "filters": self.cfg["accel_filter"], "started": started,
-            "machine": machine_info(), "versions": versions(), "stage_times": self.stage_times,
+            "label": self.dataset.label, "config": self.cfg, "config_hash": config_mod.config_hash(self.cfg),
+            "seeds": self.cfg["seeds"], "window": self.cfg["window"], "filters": self.cfg["accel_filter"],
+            "started": started, "machine": machine_info(), "versions": versions(), "executor": self.executor,
+            "code_version": self.code_version(), "stage_times": self.stage_times,
             "wall_s": time.perf_counter() - t_start, "units_total": len(records), "units_cached": self.n_cached,
+            "units_failed": self.n_failed,
             "units_compute_s": float(sum(r.get("fit_s", 0.0) + r.get("predict_s", 0.0) for r in records)),
         }
         atomic_write_json(self.out / "results.json", results)
         t0 = time.perf_counter()
-        pdf = build(self.out)
+        build(self.out)
         self.stage_times["report"] = time.perf_counter() - t0
         results["run"]["stage_times"] = self.stage_times
         results["run"]["wall_s"] = time.perf_counter() - t_start
@@ -196,30 +349,72 @@ class Runner:
         for k, v in self.stage_times.items():
             self.log(f"  {k:<16} {v:8.1f} s")
         self.log(f"  {'total':<16} {results['run']['wall_s']:8.1f} s")
+        if self.n_failed:
+            self.log(f"{self.n_failed} unit(s) FAILED (see the report's failure page); exit status 1")
         self.log(f"report: {pdf}")
         return pdf
 
+    def _load_dataset(self) -> None:
+        self.splits, self.data_ids = {}, {}
+        for s in self.dataset.variants(self.cfg):
+            self.splits[s], self.data_ids[s] = self.dataset.load(self.cfg, s, self.log)
+
+
+def _available_cpus() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
 
 def cli_main(argv: list[str] | None = None) -> int:
+    from benchmark import datasets
+
     ap = argparse.ArgumentParser(prog="python -m benchmark run", description="Run the torquebench benchmark.")
     ap.add_argument("--profile", default="paper",
                     help=f"profile name ({', '.join(config_mod.profiles())}) or a JSON path")
     ap.add_argument("--config", default=None, help="a JSON file of overrides")
-    ap.add_argument("--dataset", default=None, choices=["twin", "ur10e"], help="dataset (default: the profile's)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    ap.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (default reports/out)")
+    ap.add_argument("--dataset", default=None,
+                    help=f"dataset: {', '.join(datasets.names())}, or a dataset folder (default: the profile's)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key "
+                    "(VALUE is JSON; a bare word is a string)")
+    ap.add_argument("--out", default=None, help="output folder (default reports/out, reports/out/<dataset>)")
+    ap.add_argument("--executor", default=None, choices=EXECUTORS, help="how units run (default: config 'executor')")
+    ap.add_argument("--workers", type=int, default=None, help="processes of the local executor (default: CPUs)")
+    ap.add_argument("--device", default=None, choices=["cpu", "cuda", "auto"],
+                    help="where networks train (default: config training.device, cpu)")
     ap.add_argument("--no-resume", action="store_true", help="recompute every unit even if cached")
     args = ap.parse_args(argv)
     overrides = list(args.set)
     if args.dataset:
-        overrides.insert(0, f"dataset={args.dataset}")
+        overrides.insert(0, f"dataset={json_str(args.dataset)}")
+    if args.executor:
+        overrides.append(f"executor={json_str(args.executor)}")
+    if args.device:
+        overrides.append(f"training.device={json_str(args.device)}")
     try:
         cfg = config_mod.load(args.profile, args.config, overrides)
     except config_mod.ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    if cfg["dataset"] != "twin" and out == DEFAULT_OUT:
-        out = DEFAULT_OUT / cfg["dataset"]
-    Runner(cfg, out, resume=not args.no_resume).run()
-    return 0
+    if args.out:
+        out = Path(args.out)
+    else:
+        name = cfg["dataset"] if cfg["dataset"] in datasets.names() else Path(cfg["dataset"]).name
+        out = DEFAULT_OUT if name == "twin" else DEFAULT_OUT / name
+    try:
+        runner = Runner(cfg, out, resume=not args.no_resume, workers=args.workers)
+        runner.run()
+    except cache_mod.RunLocked as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print("interrupted: finished units are kept; rerun the same command to resume", file=sys.stderr)
+        return 130
+    return 1 if runner.n_failed else 0
+
+
+def json_str(s: str) -> str:
+    import json
+
+    return json.dumps(s)

@@ -10,7 +10,9 @@ Definitions (the paper's Eq. 5 and Tables III-V):
   ``mean_pct_max`` averages it over joints.
 * ``pct_rms_j = 100 * mae_j / rms(tau_j)``: the error relative to the joint's RMS torque, a scale that a single peak
   cannot move.
-* moving / resting: the same metrics on samples where the arm moves (any ``|qd| > threshold``) and where it rests.
+* moving / resting: the same metrics on samples where the arm moves and where it rests, as the windows' ``moving``
+  flag says; the one definition (some ``|qd_j| > 4 sigma_j``, ``sigma_j`` the measured velocity-noise std) is
+  :mod:`benchmark.data.motion`.
 """
 
 from __future__ import annotations
@@ -18,8 +20,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-
-MOVING_THRESHOLD = 0.01  # rad/s; a sample is "moving" if any joint's feedback velocity exceeds it
 
 
 @dataclass

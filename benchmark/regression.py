@@ -3,12 +3,15 @@
 ``python -m benchmark bless`` reruns the quick profile and rewrites the references after an intended change;
 ``tests/test_metrics_regression.py`` reruns it and fails when a metric moves past its tolerance.
 
-Tolerance of a (split, task, predictor) six-joint MAE sum, justified by the seed spread:
+Tolerance of a (split, task, predictor, window, noise, filter) row's MAE sum over joints *and* of each joint's MAE,
+justified by the seed spread:
 
-* deterministic predictors (no seed dependence: persistence, classical models; seed std = 0) must reproduce
+* deterministic predictors (no seed dependence: persistence, ARX, classical models; seed std = 0) must reproduce
   their value to ``DET_RTOL`` (relative): only floating-point and solver round-off may move them;
 * learned predictors: ``max(SEED_K * std_over_seeds, LEARNED_RTOL * mean, LEARNED_ATOL)`` — a move beyond three
-  seed standard deviations (or 10 % where two seeds happen to agree closely) is a change, not noise.
+  seed standard deviations (or 5 % where two seeds happen to agree closely) is a change, not noise.
+
+A row whose status changed (a unit that failed, or stopped converging) is a failure of the comparison too.
 """
 
 from __future__ import annotations
@@ -25,29 +28,44 @@ from benchmark.store import REPO_ROOT, atomic_write_json
 REFERENCE = REPO_ROOT / "tests" / "reference" / "quick_metrics.json"
 DET_RTOL = 2e-3
 SEED_K = 3.0
-LEARNED_RTOL = 0.10
-LEARNED_ATOL = 0.05  # Nm
+LEARNED_RTOL = 0.05
+LEARNED_ATOL = 0.02  # Nm
+
+
+def row_key(r: dict) -> str:
+    return f"{r['split']}|{r['task']}|{r['predictor']}|w{r['window']}|x{r['noise_scale']:g}|{r.get('filter', '')}"
 
 
 def summarise(records: list[dict]) -> dict[str, dict]:
-    """``"split|task|predictor|window|noise" -> {sum_mae, sum_mae_std, mae, n_seeds, n_samples}``."""
+    """``row key -> {sum_mae, sum_mae_std, mae, mae_std, n_seeds, n_samples, status}`` (failed seeds count as
+    ``status = "failed"`` and carry no numbers)."""
     groups: dict[str, list[dict]] = {}
     for r in records:
-        key = f"{r['split']}|{r['task']}|{r['predictor']}|w{r['window']}|x{r['noise_scale']:g}"
-        groups.setdefault(key, []).append(r["metrics"]["all"])
+        groups.setdefault(row_key(r), []).append(r)
     out = {}
-    for key, ms in sorted(groups.items()):
+    for key, rs in sorted(groups.items()):
+        statuses = {r.get("status", "ok") for r in rs}
+        status = "failed" if "failed" in statuses else ("not_converged" if "not_converged" in statuses else "ok")
+        ms = [r["metrics"]["all"] for r in rs if r.get("metrics")]
+        if status == "failed" or not ms:
+            out[key] = {"status": "failed", "n_seeds": len(rs)}
+            continue
         sums = np.array([m["sum_mae"] for m in ms])
+        mae = np.array([m["mae"] for m in ms])
         out[key] = {"sum_mae": float(sums.mean()), "sum_mae_std": float(sums.std(ddof=1)) if sums.size > 1 else 0.0,
-                    "mae": np.mean([m["mae"] for m in ms], axis=0).tolist(), "n_seeds": int(sums.size),
-                    "n_samples": int(ms[0]["n_samples"])}
+                    "mae": mae.mean(axis=0).tolist(),
+                    "mae_std": (mae.std(axis=0, ddof=1) if sums.size > 1 else np.zeros(mae.shape[1])).tolist(),
+                    "n_seeds": int(sums.size), "n_samples": int(ms[0]["n_samples"]), "status": status}
     return out
 
 
-def tolerance(ref: dict) -> float:
+def tolerance(ref: dict, value: float | None = None, std: float | None = None) -> float:
+    """Tolerance of the reference row's sum (or of one joint's ``value`` with its seed ``std``)."""
+    v = ref["sum_mae"] if value is None else value
+    sd = ref["sum_mae_std"] if std is None else std
     if ref["n_seeds"] > 1 and ref["sum_mae_std"] == 0.0:
-        return DET_RTOL * abs(ref["sum_mae"])
-    return max(SEED_K * ref["sum_mae_std"], LEARNED_RTOL * abs(ref["sum_mae"]), LEARNED_ATOL)
+        return DET_RTOL * abs(v) + 1e-9
+    return max(SEED_K * sd, LEARNED_RTOL * abs(v), LEARNED_ATOL / (1 if value is None else len(ref["mae"])))
 
 
 def compare(reference: dict[str, dict], current: dict[str, dict]) -> list[str]:
@@ -61,6 +79,11 @@ def compare(reference: dict[str, dict], current: dict[str, dict]) -> list[str]:
             failures.append(f"{key}: produced by this run but has no reference (re-bless after an intended change)")
             continue
         ref, cur = reference[key], current[key]
+        if cur.get("status", "ok") != ref.get("status", "ok"):
+            failures.append(f"{key}: status {cur.get('status', 'ok')!r}, reference {ref.get('status', 'ok')!r}")
+            continue
+        if ref.get("status") == "failed":
+            continue
         if cur["n_samples"] != ref["n_samples"]:
             failures.append(f"{key}: evaluated on {cur['n_samples']} samples, reference {ref['n_samples']}")
         tol = tolerance(ref)
@@ -68,6 +91,11 @@ def compare(reference: dict[str, dict], current: dict[str, dict]) -> list[str]:
         if abs(diff) > tol:
             failures.append(f"{key}: sum MAE {cur['sum_mae']:.4f} Nm vs reference {ref['sum_mae']:.4f} Nm "
                             f"(moved {diff:+.4f}, tolerance {tol:.4f})")
+        for j, (c, r) in enumerate(zip(cur["mae"], ref["mae"])):
+            tj = tolerance(ref, r, (ref.get("mae_std") or [0.0] * len(ref["mae"]))[j])
+            if abs(c - r) > tj:
+                failures.append(f"{key}: joint {j + 1} MAE {c:.4f} Nm vs reference {r:.4f} Nm "
+                                f"(moved {c - r:+.4f}, tolerance {tj:.4f})")
     return failures
 
 

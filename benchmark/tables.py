@@ -2,20 +2,30 @@
 
 A *record* is one evaluated unit of work (see :mod:`benchmark.experiment`)::
 
-    {"split": ..., "task": ..., "predictor": ..., "seed": int, "window": int, "noise_scale": float,
-     "filter": "causal" | "zero_phase", "metrics": {"all": Metrics dict, "moving": ..., "resting": ...}, ...}
+    {"split": ..., "task": "forecast" | "forecast_planned" | "inverse_dynamics", "predictor": ..., "seed": int,
+     "window": int, "noise_scale": float, "filter": "causal" | "zero_phase",
+     "status": "ok" | "not_converged" | "failed", "failure": reason (failed only),
+     "metrics": {"all": Metrics dict, "moving": ..., "resting": ...} (absent when failed),
+     "training": {"history": [...], "best_epoch": int, "stop_reason": str, "converged": bool, ...} (networks)}
 
-Each table has one row per predictor: MAE per joint [Nm] and its six-joint sum, the error as a % of the joint's
-maximum operating torque (:mod:`benchmark.metrics` defines it) and its mean over joints, the mean MAE / RMS torque,
-each as mean +- standard deviation over seeds. The noise floor (twin only) and the paper's published values (real
-CURA6 data, clearly marked) are added as reference rows.
+A record without ``status`` is an old one: "ok" (or "failed" when it has no metrics, "not_converged" when its
+training says so). The number of joints is read from the metrics' per-joint lists, never assumed.
+
+Each table has one row per predictor (and filter): the metrics of :data:`METRICS` (MAE per joint [Nm] and its sum
+over joints, the error as a % of the joint's maximum operating torque, as defined in :mod:`benchmark.metrics`, and
+its mean over joints, the mean MAE / RMS torque), each as mean +- standard deviation over seeds; the row's status
+over seeds; the best epoch and samples seen of networks. Only converged rows are ranked: a not-converged row is
+marked with :data:`NOT_CONVERGED_MARK` and a footnote, a failed row reads FAILED with its reason, never a number.
+The noise floor (twin only) and the paper's published values (real CURA6 data, clearly marked) are reference rows.
+A row whose acceleration filter differs from the table's default is labelled, e.g. ``tcn [zero-phase]``.
 """
 
 from __future__ import annotations
 
 import math
-from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +36,13 @@ SPLIT_TABLES = {
     "low_speed_multi_load": ("III", "Low-speed, multi-load"),
     "multi_speed_low_load": ("IV", "Multi-speed, low-load"),
     "multi_speed_high_load": ("V", "Multi-speed, high-load"),
+}
+
+#: Tasks in table order with their display names.
+TASK_LABELS = {
+    "forecast": "forecast",
+    "forecast_planned": "forecast (planned q, qd, qdd at t+1)",
+    "inverse_dynamics": "inverse dynamics",
 }
 
 #: The paper's published CNN-TCN values (window 16), measured on the REAL CURA6 data, not on this benchmark's data.
@@ -41,129 +58,455 @@ PAPER_TABLES = {
     "multi_speed_high_load": {"mae": [9.03, 5.38, 5.21, 0.702, 0.663, 0.63], "pct": [7.7, 4.7, 4.1, 3.9, 5.5, 8.8]},
 }
 
+STATUSES = ("ok", "not_converged", "failed")
+#: How a row's status reads in a table.
+STATUS_LABELS = {"ok": "ok", "not_converged": "not converged", "failed": "FAILED"}
+NOT_CONVERGED_MARK = "†"
+FAILED_TEXT = "FAILED"
+#: Display names of the acceleration filters (the label of a row whose filter is not the table's default).
+FILTER_LABELS = {"causal": "causal", "zero_phase": "zero-phase"}
+#: The fields that identify an aggregated row (one row per combination, seeds pooled).
+KEY_FIELDS = ("split", "task", "predictor", "window", "noise_scale", "filter")
 
+
+@dataclass(frozen=True)
+class MetricSpec:
+    """One metric of the tables: how to read it from a Metrics dict and how to show it.
+
+    ``aggregate`` writes column ``name`` (scalar) or ``name1 .. nameN`` (per joint), each with ``_std`` beside it
+    when ``spread`` (mean +- std over seeds; otherwise the first seed's value, for quantities equal over seeds).
+    """
+
+    source: Callable[[dict], float | Sequence[float]]  #: value(s) from one record's Metrics dict
+    label: str  #: column header; per-joint labels hold ``{j}`` (joint number, from 1)
+    per_joint: bool = False
+    digits: int | None = None  #: decimals; None: 2 when every value of the column is >= 1, else 3
+    spread: bool = True
+    show: bool = True  #: a column of :func:`paper_table`
+    lower_is_better: bool = True
+    paper: Callable[[dict], float | Sequence[float]] | None = None  #: value(s) from a PAPER_TABLES entry
+
+    def columns(self, name: str, n_joints: int) -> list[str]:
+        """The aggregate columns of this metric (means; ``+ "_std"`` for the spreads)."""
+        return [f"{name}{j}" for j in range(1, n_joints + 1)] if self.per_joint else [name]
+
+    def headers(self, n_joints: int) -> list[str]:
+        """The display headers, in the order of :meth:`columns`."""
+        return [self.label.format(j=j) for j in range(1, n_joints + 1)] if self.per_joint else [self.label]
+
+
+#: The metric registry: every table column family, in display order. A new metric is one entry here.
+METRICS: dict[str, MetricSpec] = {
+    "mae": MetricSpec(lambda m: m["mae"], "MAE J{j} [Nm]", per_joint=True, paper=lambda ref: ref["mae"]),
+    "sum_mae": MetricSpec(lambda m: m["sum_mae"], "Σ MAE [Nm]", digits=2, paper=lambda ref: float(sum(ref["mae"]))),
+    "pct": MetricSpec(lambda m: m["pct_max"], "Err J{j} [%]", per_joint=True, digits=1, paper=lambda ref: ref["pct"]),
+    "mean_pct": MetricSpec(lambda m: m["mean_pct_max"], "mean Err [%]", digits=1,
+                           paper=lambda ref: float(np.mean(ref["pct"]))),
+    "mean_pct_rms": MetricSpec(lambda m: float(np.nanmean(m["pct_rms"])), "MAE/RMS τ [%]", digits=1),
+    "sum_rmse": MetricSpec(lambda m: m["sum_rmse"], "Σ RMSE [Nm]", digits=2, show=False),
+    "max_op": MetricSpec(lambda m: m["max_op"], "max |τ| J{j} [Nm]", per_joint=True, spread=False, show=False),
+}
+#: The metric that orders the rows and names the best predictor (the paper's "cumulative error").
+RANK_METRIC = "sum_mae"
+
+
+# --- records ---------------------------------------------------------------------------------------------------------
+def record_status(rec: dict) -> str:
+    """``"ok" | "not_converged" | "failed"`` of one record (an old record without the field: from its content)."""
+    status = rec.get("status")
+    if status is not None:
+        if status not in STATUSES:
+            raise ValueError(f"record {_describe(rec)}: unknown status {status!r}; valid: {', '.join(STATUSES)}")
+        return status
+    if "metrics" not in rec or rec.get("failure"):
+        return "failed"
+    training = rec.get("training") or {}
+    return "not_converged" if training.get("converged") is False else "ok"
+
+
+def training_summary(rec: dict) -> dict | None:
+    """Best epoch (0: the initialised network), samples seen at it, epochs run, stop reason of a network unit;
+    None for other predictors."""
+    tr = rec.get("training")
+    if not tr:
+        return None
+    hist = tr.get("history") or []
+    best = tr.get("best_epoch")
+    if best == 0:  # epoch 0 is the initialised network: nothing seen yet
+        at: dict = {"samples_seen": 0}
+    else:
+        at = next((h for h in hist if h.get("epoch") == best), hist[-1] if hist else {})
+    return {"best_epoch": best, "samples_seen": at.get("samples_seen"), "epochs": len(hist),
+            "stop_reason": tr.get("stop_reason"), "converged": tr.get("converged")}
+
+
+def _describe(rec: dict) -> str:
+    return "/".join(str(rec.get(k, "?")) for k in ("split", "task", "predictor", "seed", "window"))
+
+
+def n_joints_of(records: Iterable[dict]) -> int | None:
+    """The number of joints, from the first scored record's per-joint MAE list (None if nothing was scored)."""
+    for r in records:
+        for m in (r.get("metrics") or {}).values():
+            return len(m["mae"])
+    return None
+
+
+# --- aggregation -----------------------------------------------------------------------------------------------------
 def _mean_std(values: Sequence[float]) -> tuple[float, float]:
-    arr = np.asarray(values, dtype=float)
+    arr = np.asarray([v for v in values if v is not None], dtype=float)
+    if arr.size == 0:
+        return math.nan, math.nan
     return float(np.mean(arr)), float(np.std(arr, ddof=1)) if arr.size > 1 else 0.0
 
 
+def _combined_status(statuses: Sequence[str]) -> str:
+    return "failed" if "failed" in statuses else "not_converged" if "not_converged" in statuses else "ok"
+
+
 def aggregate(records: Iterable[dict], subset: str = "all") -> pd.DataFrame:
-    """One row per (split, task, predictor, window, noise_scale, filter): mean and std over seeds of each metric."""
+    """One row per (split, task, predictor, window, noise_scale, filter): mean and std over seeds of each metric.
+
+    Besides the :data:`METRICS` columns: ``n_seeds``, ``seeds``, ``status`` (failed if any seed failed, else
+    not_converged if any seed did not converge, else ok), ``n_failed``, ``n_not_converged``, ``failure`` (the
+    reasons, by seed), ``n_joints``, ``n_samples`` and, for networks, ``best_epoch``, ``samples_seen`` (at the best
+    epoch; both with ``_std``), ``epochs`` (mean epochs run) and ``stop_reason``. A failed row has no metric values
+    (NaN): a number from the seeds that did finish would read as the row's result. Records that were scored but
+    lack ``subset`` are left out; failed records appear in every subset.
+    """
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in records:
-        if subset not in r["metrics"]:
+        if record_status(r) != "failed" and subset not in r["metrics"]:
             continue
-        key = (r["split"], r["task"], r["predictor"], r["window"], r["noise_scale"], r["filter"])
-        groups[key].append(r)
+        groups[tuple(r.get(f, "") for f in KEY_FIELDS)].append(r)
     rows = []
     for key, rs in groups.items():
-        ms = [r["metrics"][subset] for r in rs]
-        n_j = len(ms[0]["mae"])
-        row: dict = dict(zip(("split", "task", "predictor", "window", "noise_scale", "filter"), key))
-        row["n_seeds"] = len(rs)
-        row["n_samples"] = ms[0]["n_samples"]
-        for j in range(n_j):
-            row[f"mae{j + 1}"], row[f"mae{j + 1}_std"] = _mean_std([m["mae"][j] for m in ms])
-            row[f"pct{j + 1}"], row[f"pct{j + 1}_std"] = _mean_std([m["pct_max"][j] for m in ms])
-            row[f"max_op{j + 1}"] = ms[0]["max_op"][j]
-        row["sum_mae"], row["sum_mae_std"] = _mean_std([m["sum_mae"] for m in ms])
-        row["mean_pct"], row["mean_pct_std"] = _mean_std([m["mean_pct_max"] for m in ms])
-        row["mean_pct_rms"], row["mean_pct_rms_std"] = _mean_std([float(np.nanmean(m["pct_rms"])) for m in ms])
-        row["sum_rmse"], row["sum_rmse_std"] = _mean_std([m["sum_rmse"] for m in ms])
+        rs = sorted(rs, key=lambda r: (str(type(r.get("seed"))), r.get("seed")))
+        statuses = [record_status(r) for r in rs]
+        status = _combined_status(statuses)
+        row: dict = dict(zip(KEY_FIELDS, key))
+        row.update(n_seeds=len(rs), seeds=",".join(str(r.get("seed")) for r in rs), status=status,
+                   n_failed=statuses.count("failed"), n_not_converged=statuses.count("not_converged"),
+                   failure="; ".join(f"seed {r.get('seed')}: {r.get('failure') or 'no metrics recorded'}"
+                                     for r, s in zip(rs, statuses) if s == "failed"))
+        scored = [r["metrics"][subset] for r, s in zip(rs, statuses) if s != "failed"]
+        if scored:
+            n = len(scored[0]["mae"])
+            row["n_joints"] = n
+            if status != "failed":
+                row["n_samples"] = scored[0]["n_samples"]
+                for name, spec in METRICS.items():
+                    values = [spec.source(m) for m in scored]
+                    for j, col in enumerate(spec.columns(name, n)):
+                        xs = [float(v[j]) for v in values] if spec.per_joint else [float(v) for v in values]
+                        if spec.spread:
+                            row[col], row[col + "_std"] = _mean_std(xs)
+                        else:
+                            row[col] = xs[0]
+        trained = [t for t in (training_summary(r) for r in rs) if t is not None]
+        if trained:
+            row["best_epoch"], row["best_epoch_std"] = _mean_std([t["best_epoch"] for t in trained])
+            row["samples_seen"], row["samples_seen_std"] = _mean_std([t["samples_seen"] for t in trained])
+            row["epochs"] = float(np.mean([t["epochs"] for t in trained]))
+            row["stop_reason"] = ",".join(sorted({str(t["stop_reason"]) for t in trained if t["stop_reason"]}))
         rows.append(row)
     return pd.DataFrame(rows)
 
 
+def _is_missing(x: object) -> bool:
+    return x is None or (isinstance(x, float) and math.isnan(x)) or x is pd.NA
+
+
+def _get(row: pd.Series, col: str, default: object = None) -> object:
+    value = row.get(col, default)
+    return default if _is_missing(value) else value
+
+
+def row_status(row: pd.Series) -> str:
+    """Status of an aggregated row (an aggregate written before statuses existed: "ok")."""
+    return str(_get(row, "status", "ok"))
+
+
+def best_row(agg: pd.DataFrame, split: str, task: str, window: int | None = None,
+             noise_scale: float | None = None) -> pd.Series | None:
+    """The best **converged** row of a (split, task) by :data:`RANK_METRIC`; None when no row converged."""
+    if agg.empty:
+        return None
+    sel = agg[(agg["split"] == split) & (agg["task"] == task)]
+    if window is not None:
+        sel = sel[sel["window"] == window]
+    if noise_scale is not None:
+        sel = sel[sel["noise_scale"] == noise_scale]
+    if "status" in sel:
+        sel = sel[sel["status"].fillna("ok") == "ok"]
+    sel = sel[sel[RANK_METRIC].notna()] if RANK_METRIC in sel else sel.iloc[0:0]
+    if sel.empty:
+        return None
+    return sel.sort_values(RANK_METRIC).iloc[0]
+
+
+def filter_label(filt: str, default_filter: str | None) -> str:
+    """`` [zero-phase]`` for a row whose filter differs from the table's default; empty otherwise."""
+    if not filt or filt == "-" or default_filter is None or filt == default_filter:
+        return ""
+    return f" [{FILTER_LABELS.get(filt, filt)}]"
+
+
+def default_filter_of(filters: Iterable[str]) -> str | None:
+    """The most common filter of a table's rows (its default when the caller does not name one)."""
+    counts = Counter(f for f in filters if f and f != "-")
+    return counts.most_common(1)[0][0] if counts else None
+
+
+# --- display ---------------------------------------------------------------------------------------------------------
 def _pm(mean: float, std: float, digits: int = 2) -> str:
-    if mean is None or (isinstance(mean, float) and math.isnan(mean)):
+    if _is_missing(mean):
         return "-"
-    return f"{mean:.{digits}f}" if std == 0 else f"{mean:.{digits}f} ± {std:.{digits}f}"
+    return f"{mean:.{digits}f}" if _is_missing(std) or std == 0 else f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def _digits(spec: MetricSpec, values: Iterable[float]) -> int:
+    if spec.digits is not None:
+        return spec.digits
+    vals = [abs(v) for v in values if not _is_missing(v)]
+    return 2 if not vals or min(vals) >= 1.0 else 3
+
+
+def _count(x: float) -> str:
+    """A sample count, short: 950, 14.3k, 2.1M."""
+    if _is_missing(x):
+        return "-"
+    for div, suffix in ((1e6, "M"), (1e3, "k")):
+        if abs(x) >= div:
+            return f"{x / div:.3g}{suffix}"
+    return f"{x:.0f}"
+
+
+def _epochs(mean: float, std: float) -> str:
+    """A best epoch over seeds: ``7`` when every seed agrees, else ``6.5 ± 0.7``."""
+    if _is_missing(mean):
+        return "-"
+    if (_is_missing(std) or std == 0) and float(mean).is_integer():
+        return f"{mean:.0f}"
+    return _pm(mean, std, 1)
+
+
+def _n_joints(sel: pd.DataFrame) -> int:
+    if "n_joints" in sel and sel["n_joints"].notna().any():
+        return int(sel["n_joints"].max())
+    n = 0
+    while f"mae{n + 1}" in sel and sel[f"mae{n + 1}"].notna().any():
+        n += 1
+    return n
+
+
+def display_columns(n_joints: int) -> list[tuple[str, str, str]]:
+    """``(metric name, aggregate column, header)`` of every shown metric column, in display order."""
+    out = []
+    for name, spec in METRICS.items():
+        if spec.show:
+            out += list(zip([name] * n_joints, spec.columns(name, n_joints), spec.headers(n_joints)))
+    return out
+
+
+def rank_header(n_joints: int) -> str:
+    """The header of the rank metric's column (for readers of a display table)."""
+    return METRICS[RANK_METRIC].headers(n_joints)[0]
 
 
 def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_scale: float,
-                noise_floor: dict | None = None, n_joints: int = 6, with_paper: bool = True) -> pd.DataFrame:
+                noise_floor: dict | None = None, n_joints: int | None = None, with_paper: bool = True,
+                default_filter: str | None = None) -> pd.DataFrame:
     """A display table (strings) for one split and task in the paper's layout, predictors as rows.
 
-    Rows are sorted by the six-joint MAE sum. ``noise_floor`` (metrics dict of measured vs noise-free torque on the
-    same samples) adds a reference row; ``with_paper`` adds the paper's published values (real CURA6 data).
+    Rows: converged ones by :data:`RANK_METRIC` (ranked 1, 2, ...), then not-converged ones (name + "†", not ranked),
+    then failed ones (FAILED with the reason in ``note``), then the references: ``noise_floor`` (metrics dict of
+    measured vs noise-free torque on the same samples) and, with ``with_paper``, the paper's published values (real
+    CURA6 data; forecast task, same number of joints only). ``n_joints``: from the metrics when None.
+    ``default_filter``: the table's acceleration filter (the most common one when None); rows with another are
+    labelled. ``df.attrs["best"]`` maps a column to the row index of its best converged value (bold in Markdown and
+    LaTeX); :func:`table_notes` gives the footnotes.
     """
-    sel = agg[(agg.split == split) & (agg.task == task) & (agg.window == window) & (agg.noise_scale == noise_scale)]
-    sel = sel.sort_values("sum_mae")
-    rows = []
+    if agg.empty:
+        return pd.DataFrame()
+    sel = agg[(agg["split"] == split) & (agg["task"] == task) & (agg["window"] == window)
+              & (agg["noise_scale"] == noise_scale)].copy()
+    if sel.empty:
+        return pd.DataFrame()
+    n = n_joints or _n_joints(sel)
+    filt0 = default_filter or default_filter_of(sel["filter"])
+    order = {"ok": 0, "not_converged": 1, "failed": 2}
+    sel["_order"] = [order[row_status(r)] for _, r in sel.iterrows()]
+    rank_col = METRICS[RANK_METRIC].columns(RANK_METRIC, n)[0]
+    sel["_rank_value"] = sel[rank_col] if rank_col in sel else math.nan
+    sel = sel.sort_values(["_order", "_rank_value"], na_position="last")
+    shown = display_columns(n)
+    digits = {col: _digits(METRICS[name], sel[col] if col in sel else []) for name, col, _ in shown}
+    has_training = "best_epoch" in sel and sel["best_epoch"].notna().any()
+    columns = ["predictor", "filter", "seeds", "status", "rank"]
+    columns += ["best epoch", "samples seen"] if has_training else []
+    columns += [h for _, _, h in shown] + ["note"]
+    rows: list[dict] = []
+    ranked_values: dict[str, list[tuple[float, int]]] = defaultdict(list)
+    rank = 0
     for _, r in sel.iterrows():
-        row = {"predictor": r.predictor, "filter": r["filter"], "seeds": int(r.n_seeds)}
-        for j in range(1, n_joints + 1):
-            row[f"MAE J{j} [Nm]"] = _pm(r[f"mae{j}"], r[f"mae{j}_std"], 3 if j > 3 else 2)
-        row["Σ MAE [Nm]"] = _pm(r.sum_mae, r.sum_mae_std)
-        for j in range(1, n_joints + 1):
-            row[f"Err J{j} [%]"] = _pm(r[f"pct{j}"], r[f"pct{j}_std"], 1)
-        row["mean Err [%]"] = _pm(r.mean_pct, r.mean_pct_std, 1)
-        row["MAE/RMS τ [%]"] = _pm(r.mean_pct_rms, r.mean_pct_rms_std, 1)
+        status = row_status(r)
+        name = r["predictor"] + filter_label(str(r["filter"]), filt0)
+        name += NOT_CONVERGED_MARK if status == "not_converged" else ""
+        row = {"predictor": name, "filter": r["filter"], "seeds": int(r["n_seeds"]), "status": STATUS_LABELS[status]}
+        if status == "ok":
+            rank += 1
+        row["rank"] = str(rank) if status == "ok" else "-"
+        if has_training:  # a failed row shows no number at all
+            ok_row = status != "failed"
+            row["best epoch"] = _epochs(_get(r, "best_epoch", math.nan), _get(r, "best_epoch_std", 0.0)) if ok_row \
+                else "-"
+            row["samples seen"] = _count(_get(r, "samples_seen", math.nan)) if ok_row else "-"
+        for name_, col, header in shown:
+            spec = METRICS[name_]
+            if status == "failed":
+                row[header] = FAILED_TEXT if name_ == RANK_METRIC else "-"
+                continue
+            mean = _get(r, col, math.nan)
+            row[header] = _pm(mean, _get(r, col + "_std", 0.0) if spec.spread else 0.0, digits[col])
+            if status == "ok" and not _is_missing(mean):
+                ranked_values[header].append((float(mean) if spec.lower_is_better else -float(mean), len(rows)))
+        if status == "failed":
+            row["note"] = str(_get(r, "failure", "")) or "no metrics recorded"
+        elif status == "not_converged":
+            stop = _get(r, "stop_reason", "")
+            row["note"] = f"not converged (stop: {stop})" if stop else "not converged"
+        else:
+            row["note"] = ""
         rows.append(row)
     if noise_floor is not None:
-        row = {"predictor": "noise floor (measured vs noise-free τ)", "filter": "-", "seeds": 1}
-        for j in range(1, n_joints + 1):
-            row[f"MAE J{j} [Nm]"] = _pm(noise_floor["mae"][j - 1], 0, 3 if j > 3 else 2)
-        row["Σ MAE [Nm]"] = _pm(noise_floor["sum_mae"], 0)
-        for j in range(1, n_joints + 1):
-            row[f"Err J{j} [%]"] = _pm(noise_floor["pct_max"][j - 1], 0, 1)
-        row["mean Err [%]"] = _pm(noise_floor["mean_pct_max"], 0, 1)
-        row["MAE/RMS τ [%]"] = _pm(float(np.nanmean(noise_floor["pct_rms"])), 0, 1)
+        row = {"predictor": "noise floor (measured vs noise-free τ)", "filter": "-", "seeds": 1, "status": "reference",
+               "rank": "-", "note": ""}
+        for name_, _col, header in shown:
+            spec = METRICS[name_]
+            value = spec.source(noise_floor)
+            vals = list(value) if spec.per_joint else [value]
+            j = header_index(name_, header, n)
+            row[header] = _pm(float(vals[j]), 0.0, digits[spec.columns(name_, n)[j]])
         rows.append(row)
-    if with_paper and split in PAPER_TABLES and task == "forecast" and n_joints == 6:
-        ref = PAPER_TABLES[split]
+    ref = PAPER_TABLES.get(split)
+    if with_paper and ref is not None and task == "forecast" and len(ref["mae"]) == n:
         label = "CNN-TCN optimised input (paper, REAL CURA6)" if split == "low_speed_multi_load" else (
             "CNN-TCN (paper, REAL CURA6)")
-        row = {"predictor": label, "filter": "zero_phase", "seeds": "-"}
-        for j in range(1, 7):
-            row[f"MAE J{j} [Nm]"] = f"{ref['mae'][j - 1]:g}"
-            row[f"Err J{j} [%]"] = f"{ref['pct'][j - 1]:g}"
-        row["Σ MAE [Nm]"] = f"{sum(ref['mae']):.2f}"
-        row["mean Err [%]"] = f"{np.mean(ref['pct']):.1f}"
-        row["MAE/RMS τ [%]"] = "-"
+        row = {"predictor": label + filter_label("zero_phase", filt0), "filter": "zero_phase", "seeds": "-",
+               "status": "reference", "rank": "-", "note": "published values on the real robot, other samples"}
+        for name_, _col, header in shown:
+            spec = METRICS[name_]
+            if spec.paper is None:
+                row[header] = "-"
+                continue
+            value = spec.paper(ref)
+            if spec.per_joint:
+                row[header] = f"{list(value)[header_index(name_, header, n)]:g}"
+            else:
+                row[header] = f"{float(value):.{spec.digits if spec.digits is not None else 2}f}"
         rows.append(row)
-        for name, total in ref.get("other_sums", {}).items():
-            rows.append({"predictor": name + ", REAL CURA6", "filter": "-", "seeds": "-", "Σ MAE [Nm]": f"{total:g}"})
-    return pd.DataFrame(rows).fillna("")
+        for other, total in ref.get("other_sums", {}).items():
+            rows.append({"predictor": other + ", REAL CURA6", "filter": "-", "seeds": "-", "status": "reference",
+                         "rank": "-", rank_header(n): f"{total:g}", "note": "published sum only"})
+    df = pd.DataFrame(rows, columns=columns).fillna("")
+    for col in columns:
+        df[col] = df[col].astype(str)
+    df.attrs["best"] = {h: min(v)[1] for h, v in ranked_values.items() if v}
+    df.attrs["default_filter"] = filt0 or ""
+    return df
+
+
+def header_index(name: str, header: str, n_joints: int) -> int:
+    """Position of ``header`` among the headers of metric ``name`` (the joint index of a per-joint column)."""
+    return METRICS[name].headers(n_joints).index(header)
+
+
+def table_notes(df: pd.DataFrame, default_filter: str | None = None) -> list[str]:
+    """The footnotes of a display table, read from its content (so they survive a CSV round trip)."""
+    if df.empty or "predictor" not in df:
+        return []
+    notes = []
+    status = df["status"] if "status" in df else pd.Series([""] * len(df))
+    note = df["note"] if "note" in df else pd.Series([""] * len(df))
+    nc = [f"{p.rstrip(NOT_CONVERGED_MARK)} ({n.replace('not converged', '').strip(' ()') or 'no reason given'})"
+          for p, s, n in zip(df["predictor"], status, note) if s == STATUS_LABELS["not_converged"]]
+    if nc:
+        notes.append(f"{NOT_CONVERGED_MARK} not converged, so not ranked: " + "; ".join(nc) + ".")
+    failed = [f"{p}: {n}" for p, s, n in zip(df["predictor"], status, note) if s == STATUS_LABELS["failed"]]
+    if failed:
+        notes.append("FAILED, no metrics: " + "; ".join(failed) + ".")
+    labels = sorted({lab for lab in FILTER_LABELS.values() for p in df["predictor"] if f"[{lab}]" in p})
+    if labels:
+        default = default_filter or df.attrs.get("default_filter") or default_filter_of(
+            [f for f, p in zip(df.get("filter", []), df["predictor"]) if "[" not in p])
+        default_txt = FILTER_LABELS.get(default, default) if default else "the table's"
+        notes.append(", ".join(f"[{lab}]" for lab in labels) + f": rows with another acceleration filter than the "
+                     f"table's default ({default_txt}); zero-phase is the paper's look-ahead preprocessing.")
+    if "rank" in df and (df["rank"] == "1").any():
+        notes.append("rank: converged rows ordered by " + _rank_header_of(df) + "; not-converged and failed rows "
+                     "are never ranked.")
+    return notes
+
+
+def _rank_header_of(df: pd.DataFrame) -> str:
+    return next((c for c in df.columns if c.startswith(METRICS[RANK_METRIC].label.split(" [")[0])),
+                METRICS[RANK_METRIC].label)
+
+
+def caption_with_notes(caption: str, df: pd.DataFrame) -> str:
+    """The caption followed by the table's footnotes."""
+    notes = table_notes(df)
+    return caption if not notes else caption + ". " + " ".join(notes)
+
+
+def _md_cell(text: object) -> str:
+    return str(text).replace("|", r"\|")
 
 
 def to_markdown(df: pd.DataFrame) -> str:
+    """A GitHub Markdown table; the best converged value of each column in bold."""
     cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
-    for _, r in df.iterrows():
-        lines.append("| " + " | ".join(str(r[c]) for c in cols) + " |")
+    best = df.attrs.get("best", {})
+    lines = ["| " + " | ".join(_md_cell(c) for c in cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    for i, (_, r) in enumerate(df.iterrows()):
+        cells = [f"**{_md_cell(r[c])}**" if best.get(c) == i and r[c] else _md_cell(r[c]) for c in cols]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-_LATEX_ESCAPE = {"&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "±": r"$\pm$", "Σ": r"$\Sigma$", "τ": r"$\tau$"}
+_LATEX_ESCAPE = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "_": r"\_", "#": r"\#", "$": r"\$",
+                 "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "±": r"$\pm$",
+                 "Σ": r"$\Sigma$", "τ": r"$\tau$", "†": r"$^\dagger$", "|": r"$|$"}
 
 
 def _tex(s: object) -> str:
-    text = str(s)
-    for a, b in _LATEX_ESCAPE.items():
-        text = text.replace(a, b)
-    return text
+    return "".join(_LATEX_ESCAPE.get(ch, ch) for ch in str(s))
 
 
 def to_latex(df: pd.DataFrame, caption: str) -> str:
+    """A LaTeX table (booktabs-free); the best converged value of each column in bold."""
     cols = list(df.columns)
+    best = df.attrs.get("best", {})
     lines = [r"\begin{table}[ht]", r"\centering\scriptsize", rf"\caption{{{_tex(caption)}}}",
              r"\begin{tabular}{" + "l" * len(cols) + "}", r"\hline", " & ".join(_tex(c) for c in cols) + r" \\",
              r"\hline"]
-    for _, r in df.iterrows():
-        lines.append(" & ".join(_tex(r[c]) for c in cols) + r" \\")
+    for i, (_, r) in enumerate(df.iterrows()):
+        cells = [rf"\textbf{{{_tex(r[c])}}}" if best.get(c) == i and r[c] else _tex(r[c]) for c in cols]
+        lines.append(" & ".join(cells) + r" \\")
     lines += [r"\hline", r"\end{tabular}", r"\end{table}"]
     return "\n".join(lines) + "\n"
 
 
 def write_table(df: pd.DataFrame, stem: Path, caption: str) -> list[Path]:
-    """Write ``stem``.csv/.md/.tex atomically; return the paths."""
+    """Write ``stem``.csv/.md/.tex atomically (the footnotes of :func:`table_notes` join the caption); return paths."""
     from benchmark.store import atomic_write_text
 
     stem.parent.mkdir(parents=True, exist_ok=True)
+    full = caption_with_notes(caption, df)
     paths = []
-    for ext, text in ((".csv", df.to_csv(index=False)), (".md", f"**{caption}**\n\n" + to_markdown(df)),
-                      (".tex", to_latex(df, caption))):
+    for ext, text in ((".csv", df.to_csv(index=False)), (".md", f"**{full}**\n\n" + to_markdown(df)),
+                      (".tex", to_latex(df, full))):
         p = stem.with_suffix(ext)
         atomic_write_text(p, text)
         paths.append(p)

@@ -20,9 +20,10 @@
   inertia too), friction per :mod:`identification.friction`; LMI prior = the URDF's nominal inertias, zero friction,
   zero rotor inertia.
 * Metrics per joint on validation: RMSE [Nm] and relative error ``RMSE / RMS(measured torque)`` [%]; also over the
-  moving samples alone (``max |qd| > 0.02 rad/s``), since ~29 % of the trajectory is at rest with static holding
-  torques no rigid-body model predicts. The vendor's ``tau_des`` (factory model, rigid body + rotor, no friction)
-  is scored on the same samples.
+  moving samples alone (some ``|qd_j| > 4 sigma_j``, the one definition of :mod:`benchmark.data.motion`, with the
+  velocity-noise std ``sigma_j`` estimated from the validation run), since ~27 % of the trajectory is at rest with
+  static holding torques no rigid-body model predicts. The vendor's ``tau_des`` (factory model, rigid body +
+  rotor, no friction) is scored on the same samples.
 * Payload: :func:`identification.payload.identify_payload` (point mass, shared base parameters) on the
   ``ur-20_02_19_14harm50sec`` / ``...Load`` pair (stated 2.805 kg), with each gain set; the ``15harm50sec`` pair is
   a cross-check. The centre of mass is in the wrist-3 (last joint) frame.
@@ -38,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.data.motion import moving_mask, moving_thresholds
 from benchmark.data.preprocess import acceleration
 from benchmark.data.schema import BadInputError, Clip
 from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of
@@ -52,7 +54,6 @@ PAYLOAD_PAIR = ("identification_data/ur-20_02_19_14harm50sec.csv",
 PAYLOAD_PAIR_CHECK = ("identification_data/ur-20_02_19_15harm50sec.csv",
                       "identification_data/ur-20_02_19_15harm50secLoad.csv")
 STATED_PAYLOAD_KG = 2.805
-MOVING_QD = 0.02  # rad/s: a sample is "moving" when any joint is faster than this
 
 #: (label, method, friction) of the validation table
 VARIANTS: tuple[tuple[str, str, str], ...] = (
@@ -121,12 +122,13 @@ def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_p
     t0 = time.perf_counter()
     train = load_samples(files, g, filter, log)
     val = load_samples([root / VALIDATION_FILE], g, filter, log)
-    moving = np.max(np.abs(val.qd), axis=1) > MOVING_QD
+    moving = moving_mask(val.qd)
     log(f"UR10e identification (MEASURED data, torque = {gains} x current, acceleration: {filter} 2 Hz Butterworth"
         f" + difference): {len(files)} unloaded runs, {train.q.shape[0]} samples; validation "
         f"{Path(VALIDATION_FILE).name}: {val.q.shape[0]} samples, {100 * (1 - moving.mean()):.0f}% at rest")
     results: dict = {"gains": gains, "filter": filter, "n_train": int(train.q.shape[0]), "files": train.files,
-                     "n_val": int(val.q.shape[0]), "rest_fraction": float(1 - moving.mean()), "models": {}}
+                     "n_val": int(val.q.shape[0]), "rest_fraction": float(1 - moving.mean()),
+                     "moving_threshold_rad_s": moving_thresholds(val.qd).tolist(), "models": {}}
     models: dict[str, IdentifiedModel] = {}
     for label, method, fric in variants:
         t1 = time.perf_counter()
@@ -184,7 +186,7 @@ def format_table(results: dict) -> str:
     """Validation table: per joint RMSE [Nm] and relative error [%], all samples and moving samples."""
     lines = []
     for subset in ("all", "moving"):
-        head = "all samples" if subset == "all" else f"moving samples only (max|qd| > {MOVING_QD} rad/s)"
+        head = "all samples" if subset == "all" else "moving samples only (some |qd_j| > 4 sigma_j)"
         lines.append(f"\nvalidation on {Path(VALIDATION_FILE).name}, {head} (MEASURED UR10e, gains "
                      f"{results['gains']}):")
         lines.append(f"{'model':<24}" + "".join(f"{'j' + str(j + 1):>14}" for j in range(6)) + f"{'sum RMSE':>10}")

@@ -17,9 +17,18 @@ Nothing is approximated: the results equal Pinocchio's to rounding (~1e-15 relat
 serial revolute chain of up to :data:`MAX_JOINTS` joints; the chain's constants are arguments), so it is compiled
 once per machine: at first use the C source is written to a cache folder (``<repo>/.cache/``, or the folder in the
 environment variable ``TORQUEBENCH_CACHE``) and compiled with ``$CC``, ``cc`` or ``gcc`` (``-O3 -march=native``,
-retried without ``-march=native``) into a shared library named by a hash of source, flags, compiler and CPU, then
-loaded through :mod:`ctypes`. Where no compiler exists, the build fails, or ``TORQUEBENCH_NO_C=1`` is set,
-:func:`kernel` returns ``None`` (with a ``RuntimeWarning`` saying why) and callers use numpy.
+retried without ``-march=native``) into a shared library, then loaded through :mod:`ctypes`. Where no compiler
+exists, the build fails, or ``TORQUEBENCH_NO_C=1`` is set, :func:`kernel` returns ``None`` (with a
+``RuntimeWarning`` saying why) and callers use numpy.
+
+Cache record. A cached library is named ``tb_regressor_<build>_<content><suffix>``, which records two SHA-256
+hashes: ``<build>`` (32 hex digits) of everything that determines the build -- the kernel source, the compiler's
+resolved path and its full ``--version`` output, the flags, the machine, platform and CPU fingerprint -- and
+``<content>`` (64 hex digits) of the library file's bytes. A cached file is loaded only when its build hash equals
+the one recomputed now *and* its bytes hash to its content hash; any other file of this build (stale, truncated,
+edited, renamed) is deleted and the kernel rebuilt. The record is part of the name, so the library and its record
+are replaced together by one atomic rename. This guards against stale, corrupted or swapped cache files; it does
+not protect against someone who may write the cache folder and recompute the hashes (keep the folder private).
 """
 
 from __future__ import annotations
@@ -298,11 +307,12 @@ def _compiler() -> str | None:
 
 
 def _compiler_id(cc: str) -> str:
+    """The compiler's resolved path and its full ``--version`` output (part of the build hash)."""
     try:
         out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
     except (OSError, subprocess.SubprocessError):
         out = ""
-    return out.splitlines()[0] if out else cc
+    return f"{os.path.realpath(cc)}\n{out.strip()}"
 
 
 def _cpu_fingerprint() -> str:
@@ -315,16 +325,57 @@ def _cpu_fingerprint() -> str:
     return "\n".join(sorted(set(keep)))
 
 
-def _compile(cc: str, flags: tuple[str, ...], lib_path: Path) -> None:
-    folder = lib_path.parent
+def _build_hash(ident: list[str], flags: tuple[str, ...]) -> str:
+    """Build hash (32 hex digits) of the kernel source, compiler identity, platform, CPU and ``flags``."""
+    return hashlib.sha256("\0".join([*ident, *flags]).encode()).hexdigest()[:32]
+
+
+def _file_sha256(path: Path) -> str:
+    """SHA-256 (64 hex digits) of the bytes of ``path``."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _library_path(folder: Path, build: str, content: str, suffix: str) -> Path:
+    """Cache file of a library: its name records the build hash and the content hash (module docstring)."""
+    return folder / f"tb_regressor_{build}_{content}{suffix}"
+
+
+def _cached_library(folder: Path, build: str, suffix: str) -> Path | None:
+    """A cached library of build ``build`` whose bytes match its recorded content hash, else ``None``.
+
+    Files of this build that fail the check are deleted (best effort) so that the rebuild replaces them.
+    """
+    prefix = f"tb_regressor_{build}_"
+    for path in sorted(folder.glob(f"{prefix}*{suffix}")):
+        content = path.name[len(prefix):len(path.name) - len(suffix)]
+        try:
+            if len(content) == 64 and path.is_file() and _file_sha256(path) == content:
+                return path
+        except OSError:
+            pass
+        try:
+            path.unlink()
+        except OSError:
+            pass
+    return None
+
+
+def _compile(cc: str, flags: tuple[str, ...], folder: Path, build: str, suffix: str) -> Path:
+    """Compile the kernel with ``flags`` into ``folder``; returns the cache file (named by its record)."""
     with tempfile.TemporaryDirectory(dir=folder) as tmp:
         src = Path(tmp) / "tb_regressor.c"
         src.write_text(C_SOURCE)
-        out = Path(tmp) / lib_path.name
+        out = Path(tmp) / f"tb_regressor{suffix}"
         proc = subprocess.run([cc, *flags, str(src), "-o", str(out)], capture_output=True, text=True, timeout=300)
         if proc.returncode != 0:
             raise RuntimeError(f"C compiler failed ({cc} {' '.join(flags)}): {proc.stderr.strip()[:2000]}")
+        lib_path = _library_path(folder, build, _file_sha256(out), suffix)
         os.replace(out, lib_path)  # atomic: concurrent builders never see a half-written library
+    return lib_path
 
 
 def _build() -> ctypes.CDLL:
@@ -338,12 +389,13 @@ def _build() -> ctypes.CDLL:
     ident = [C_SOURCE, _compiler_id(cc), platform.machine(), sys.platform, _cpu_fingerprint()]
     errors = []
     for flags in (NATIVE_FLAGS + CFLAGS, CFLAGS):
-        key = hashlib.sha256("\0".join([*ident, *flags]).encode()).hexdigest()[:16]
-        lib_path = folder / f"tb_regressor_{key}{suffix}"
-        if lib_path.exists():
+        build = _build_hash(ident, flags)
+        cached = _cached_library(folder, build, suffix)
+        if cached is not None:
+            lib_path = cached
             break
         try:
-            _compile(cc, flags, lib_path)
+            lib_path = _compile(cc, flags, folder, build, suffix)
             break
         except (RuntimeError, OSError, subprocess.SubprocessError) as exc:
             errors.append(str(exc))

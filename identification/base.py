@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from identification.friction import get_friction_model
 from identification.parameters import parameter_names
-from identification.regressor import stack, torque_regressor
+from identification.regressor import DEFAULT_COULOMB_EPS, stack, torque_regressor
 
 DEFAULT_RANK_RTOL = 1e-8
 
@@ -101,9 +102,34 @@ def random_states(robot, n_samples: int, seed: int = 0) -> tuple[np.ndarray, np.
     return q, qd, qdd
 
 
-def base_parameters(robot, friction: Sequence[str] = (), n_samples: int = 2000, seed: int = 0,
-                    rank_rtol: float = DEFAULT_RANK_RTOL) -> BaseParameters:
-    """Base parameters of ``robot`` (with friction/drive columns ``friction`` if given) from random states."""
+def base_parameters(robot, friction: str | Sequence[str] = (), n_samples: int = 2000, seed: int = 0,
+                    rank_rtol: float = DEFAULT_RANK_RTOL, *, rotor_inertia: bool = False,
+                    coulomb_eps: float = DEFAULT_COULOMB_EPS) -> BaseParameters:
+    """Base parameters of ``robot`` with the friction columns ``friction``, from random states.
+
+    ``friction``: a friction model name of :data:`identification.friction.FRICTION_MODELS` (the vocabulary of
+    :func:`identification.identify.identify`): columns ``[theta_rb (10 n) | friction model columns | ia (n)]`` with
+    ``rotor_inertia``, the layout of ``identify``; or (older form, kept) a tuple of column kinds of
+    :data:`identification.parameters.FRICTION_ORDER`, the layout of
+    :func:`identification.regressor.torque_regressor` ``(friction=...)``, ``[fv1, fc1, fo1, ia1, fv2, ...]`` (``ia``
+    interleaved per joint). A tuple naming a registry model's columns gives the same base parameters as that name
+    (``("fv", "fc", "fo")`` = ``"viscous_coulomb"``, see :func:`identification.friction.friction_model`).
+    ``coulomb_eps`` [rad/s] smooths the Coulomb sign.
+    """
     q, qd, qdd = random_states(robot, n_samples, seed)
-    w = stack(torque_regressor(robot, q, qd, qdd, friction=friction))
-    return base_parameters_of_regressor(w, parameter_names(robot.n, friction), rank_rtol)
+    if isinstance(friction, str):
+        fm = get_friction_model(friction)
+        parts = [torque_regressor(robot, q, qd, qdd)]
+        names = parameter_names(robot.n) + fm.names(robot.n)
+        if fm.kinds:
+            parts.append(fm.columns(qd, coulomb_eps))
+        if rotor_inertia:
+            ia = np.zeros((q.shape[0], robot.n, robot.n))
+            ia[:, np.arange(robot.n), np.arange(robot.n)] = qdd
+            parts.append(ia)
+            names += [f"ia{j + 1}" for j in range(robot.n)]
+        w = stack(np.concatenate(parts, axis=2))
+        return base_parameters_of_regressor(w, names, rank_rtol)
+    kinds = tuple(friction) + (("ia",) if rotor_inertia and "ia" not in friction else ())
+    w = stack(torque_regressor(robot, q, qd, qdd, friction=kinds, coulomb_eps=coulomb_eps))
+    return base_parameters_of_regressor(w, parameter_names(robot.n, kinds), rank_rtol)

@@ -10,6 +10,11 @@ A robot with ``n`` bodies has ``10 n`` inertial parameters, body 1 first. Fricti
 appended *after* all inertial parameters, per joint, in the order given by :data:`FRICTION_ORDER`
 (``fv`` viscous [Nm s/rad], ``fc`` Coulomb [Nm], ``fo`` offset [Nm], ``ia`` reflected rotor inertia
 [kg m^2]); only the kinds asked for are present, e.g. ``("fv", "fc")`` gives ``[fv1, fc1, fv2, fc2, ...]``.
+
+These column kinds are the layout of :func:`identification.regressor.torque_regressor` ``(friction=...)``. The
+friction *models* (``"viscous_coulomb"``, ``"cubic"``, ...) and how a kind tuple maps onto them are named in one
+place, :data:`identification.friction.FRICTION_MODELS` / :func:`identification.friction.friction_model`; there the
+rotor inertias ``ia`` come after all friction columns (``[theta_rb | theta_f | theta_ia]``).
 """
 
 from __future__ import annotations

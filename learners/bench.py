@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from benchmark.data.windows import WindowSet
+from learners.windows import WindowSet
 from learners.export import export_numpy, export_torchscript
 from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor, parameter_report

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from learners.tcn import JointwiseTCNNet, TCNNet
-from learners.train import NetworkPredictor
+from learners.train import NetworkPredictor, SkipNet
 
 
 class _NumpyConv:
@@ -115,6 +115,12 @@ class NumpyTCN:
         self.increment = predictor.target == "increment"
         if type(predictor)._offset is not NetworkPredictor._offset:
             raise ValueError(f"{type(predictor).__name__} adds a model-based offset; NumPy export not supported")
+        self.skip = None
+        if isinstance(module, SkipNet):  # the linear skip path: (F W, n) weights on the channels-first window
+            w = module.skip.weight.detach() * (1.0 if module.mask is None else module.mask)
+            self.skip = (w.numpy().T.astype(np.float32), module.skip.bias.detach().numpy().astype(np.float32),
+                         module.gate.detach().numpy().astype(np.float32))
+            module = module.net
         if isinstance(module, TCNNet):
             self.nets = [(_NumpyTCNNet(module, self.window), None)]
         elif isinstance(module, JointwiseTCNNet):
@@ -131,8 +137,12 @@ class NumpyTCN:
         """Network output (standardised units) ``(n,)`` for one raw window ``(W, F)``."""
         z = (np.asarray(x, dtype=np.float32) - self.x_mean) * self.x_inv_std
         if len(self.nets) == 1:
-            return self.nets[0][0](z)
-        return np.concatenate([net(z[:, idx]) for net, idx in self.nets])
+            out = self.nets[0][0](z)
+        else:
+            out = np.concatenate([net(z[:, idx]) for net, idx in self.nets])
+        if self.skip is not None:
+            out = self.skip[2] * out + z.T.reshape(-1) @ self.skip[0] + self.skip[1]
+        return out
 
     def predict_one(self, x: np.ndarray, tau_last: np.ndarray | None = None) -> np.ndarray:
         """Joint torques at t+1 [Nm] ``(n,)`` for one raw window ``x`` ``(W, F)``; ``tau_last`` (n,) [Nm] is

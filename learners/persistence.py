@@ -6,14 +6,14 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.data.windows import WindowSet
+from learners.windows import FORECAST_TASKS, WindowSet
 from learners.base import Predictor
 
 
 class PersistencePredictor(Predictor):
     """Predicts the last measured torque [Nm]. Forecast task only; nothing is learned."""
 
-    tasks = ("forecast",)
+    tasks = FORECAST_TASKS
 
     def __init__(self) -> None:
         pass

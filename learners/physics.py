@@ -1,15 +1,22 @@
 """Predictors built on the identified physics model (:func:`identification.identify.identify`).
 
-* :class:`ClassicalPredictor`: the identified rigid body (+ friction) evaluated at the target instant,
-  ``tau(t+1) = cls(q, qd, qdd)(t+1)`` from ``k_next``; both tasks (in the forecast task it ignores the measured
-  torque). Registry: ``rigid_body_ols`` / ``rigid_body_lmi`` (viscous + Coulomb + offset friction columns, the usual
-  identification model) and ``cubic_friction`` (LMI rigid body + the cubic friction of the paper's ref. [11]).
-* :class:`ClassicalPersistencePredictor`: classical + residual persistence, forecast task only,
-  ``tau(t+1) = tau(t) + cls(t+1) - cls(t)``, with ``cls(t)`` from the last window row's kinematics ``x[:, -1, :3n]``:
-  the model error is assumed to persist one step, only the modelled change is added.
-* :class:`HybridPredictor`: identified physics + a CNN-TCN trained on its residual, ``tau(t+1) = cls(t+1) +
-  net(x)``; with ``target="increment"`` (forecast) the network learns the residual of classical + residual
-  persistence instead, ``tau(t+1) = tau(t) + cls(t+1) - cls(t) + net(x)``.
+They read kinematics from the window only, so they see exactly the information set of the task
+(:mod:`learners.windows`): with ``last, prev`` the kinematics of the last two window rows,
+
+* inverse dynamics and ``forecast_planned``: ``last`` is the (planned) state at ``t+1``, ``prev`` the one at ``t``;
+* ``forecast`` (strictly causal): ``last`` is the state at ``t``, ``prev`` at ``t-1``; nothing of ``t+1`` is known,
+  so the model's torque is extrapolated one step linearly, ``cls(t+1) ~ 2 cls(t) - cls(t-1)``.
+
+* :class:`ClassicalPredictor`: the identified rigid body (+ friction), ``cls(last)`` (extrapolated in the causal
+  forecast); it ignores the measured torque. Registry: ``rigid_body_ols`` / ``rigid_body_lmi`` (viscous + Coulomb +
+  offset friction columns, the usual identification model) and ``cubic_friction`` (LMI rigid body + the cubic
+  friction of the paper's ref. [11]).
+* :class:`ClassicalPersistencePredictor`: classical + residual persistence, forecast tasks only,
+  ``tau(t+1) = tau(t) + cls(last) - cls(prev)``: the model error is assumed to persist one step, only the modelled
+  change is added (planned: the change from ``t`` to ``t+1``; causal: the last observed change, carried forward).
+* :class:`HybridPredictor`: identified physics + a CNN-TCN trained on its residual, ``tau(t+1) = cls + net(x)``;
+  with ``target="increment"`` (forecast tasks) the network learns the residual of classical + residual
+  persistence instead.
 
 Identification samples are the training windows' target instants ``(k_next, y)`` (each window contributes its own
 ``t+1``, so no sample is counted twice in windows of consecutive ``t``); ``max_samples`` takes a fixed random subset.
@@ -22,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.data.windows import WindowSet
+from learners.windows import FORECAST_TASKS, WindowSet, kinematics_rows
 from learners.base import Predictor
 from learners.tcn import CNNTCNPredictor
 
@@ -63,13 +70,22 @@ class _PhysicsMixin:
         self.model_ = identify_from_windows(self.robot_, train, self.method, self.friction, self.identify_kwargs,
                                             self.max_samples, getattr(self, "seed", 0))
 
-    def cls_next(self, ws: WindowSet) -> np.ndarray:
-        """Identified model at the target instant t+1 [Nm] (B, n)."""
-        return self.model_.predict(*_split(ws.k_next, ws.n_joints))
+    def cls_rows(self, ws: WindowSet) -> tuple[np.ndarray, np.ndarray]:
+        """Identified model [Nm] (B, n) at the kinematics of the last two window rows ``(last, prev)``."""
+        last, prev = kinematics_rows(ws)
+        n = ws.n_joints
+        both = self.model_.predict(*_split(np.concatenate([last, prev]), n))
+        return both[:len(ws)], both[len(ws):]
 
-    def cls_last(self, ws: WindowSet) -> np.ndarray:
-        """Identified model at t, from the last window row's kinematics [Nm] (B, n) (forecast windows)."""
-        return self.model_.predict(*_split(ws.x[:, -1, :3 * ws.n_joints], ws.n_joints))
+    def cls_target(self, ws: WindowSet) -> np.ndarray:
+        """The model's torque at t+1 [Nm] (B, n) from what the task lets it see (extrapolated when causal)."""
+        last, prev = self.cls_rows(ws)
+        return 2.0 * last - prev if ws.task == "forecast" else last
+
+    def cls_persistence(self, ws: WindowSet) -> np.ndarray:
+        """Classical + residual persistence ``tau(t) + cls(last) - cls(prev)`` [Nm] (forecast tasks)."""
+        last, prev = self.cls_rows(ws)
+        return np.asarray(ws.tau_last, dtype=np.float64) + last - prev
 
 
 class ClassicalPredictor(_PhysicsMixin, Predictor):
@@ -95,7 +111,7 @@ class ClassicalPredictor(_PhysicsMixin, Predictor):
 
     def predict(self, ws: WindowSet) -> np.ndarray:
         self._check(ws)
-        return self.cls_next(ws)
+        return self.cls_target(ws)
 
     def _get_state(self) -> dict[str, Any]:
         return {"task_": self.task_, "n_joints_": self.n_joints_, "model_": self.model_, "robot_": self.robot_}
@@ -108,7 +124,7 @@ class ClassicalPredictor(_PhysicsMixin, Predictor):
 class ClassicalPersistencePredictor(ClassicalPredictor):
     """Classical + residual persistence ``tau(t) + cls(t+1) - cls(t)`` [Nm], forecast task only."""
 
-    tasks = ("forecast",)
+    tasks = FORECAST_TASKS
 
     def fit(self, train: WindowSet, val: WindowSet | None = None) -> ClassicalPersistencePredictor:
         self._check(train, fitting=True, need_tau_last=True)
@@ -119,7 +135,7 @@ class ClassicalPersistencePredictor(ClassicalPredictor):
 
     def predict(self, ws: WindowSet) -> np.ndarray:
         self._check(ws, need_tau_last=True)
-        return np.asarray(ws.tau_last, dtype=np.float64) + self.cls_next(ws) - self.cls_last(ws)
+        return self.cls_persistence(ws)
 
 
 class HybridPredictor(_PhysicsMixin, CNNTCNPredictor):
@@ -141,8 +157,8 @@ class HybridPredictor(_PhysicsMixin, CNNTCNPredictor):
 
     def _offset(self, ws: WindowSet) -> np.ndarray:
         if self.target == "increment":
-            return np.asarray(ws.tau_last, dtype=np.float64) + self.cls_next(ws) - self.cls_last(ws)
-        return self.cls_next(ws)
+            return self.cls_persistence(ws)
+        return self.cls_target(ws)
 
     def _get_state(self) -> dict[str, Any]:
         return {**super()._get_state(), "model_": self.model_, "robot_": self.robot_}

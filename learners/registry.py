@@ -1,6 +1,7 @@
 """Predictors by name: ``make("cnn_tcn", max_epochs=5)``.
 
-Every forecast network has an ``*_inc`` twin trained on the increment ``tau(t+1) - tau(t)`` (forecast task only).
+Every forecast network (and ARX) has an ``*_inc`` twin trained on the increment ``tau(t+1) - tau(t)`` (forecast
+tasks only).
 ``TASKS_OF[name]`` lists the tasks a name supports.
 """
 
@@ -8,37 +9,41 @@ from __future__ import annotations
 
 from typing import Any
 
+from learners.arx import ARXPredictor
 from learners.base import Predictor
 from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
 from learners.persistence import PersistencePredictor
 from learners.physics import ClassicalPersistencePredictor, ClassicalPredictor, HybridPredictor
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor
+from learners.windows import FORECAST_TASKS, TASKS
 
-BOTH = ("forecast", "inverse_dynamics")
+ALL = TASKS
+FORECASTS = FORECAST_TASKS
 
 #: name -> (class, default keyword arguments, tasks, one-line description)
 REGISTRY: dict[str, tuple[type[Predictor], dict[str, Any], tuple[str, ...], str]] = {
-    "persistence": (PersistencePredictor, {}, ("forecast",), "tau(t+1) = tau(t)"),
-    "rigid_body_ols": (ClassicalPredictor, {"method": "ols", "friction": "viscous_coulomb"}, BOTH,
+    "persistence": (PersistencePredictor, {}, FORECASTS, "tau(t+1) = tau(t)"),
+    "rigid_body_ols": (ClassicalPredictor, {"method": "ols", "friction": "viscous_coulomb"}, ALL,
                        "identified rigid body (OLS, base parameters) + viscous/Coulomb friction"),
-    "rigid_body_lmi": (ClassicalPredictor, {"method": "lmi", "friction": "viscous_coulomb"}, BOTH,
+    "rigid_body_lmi": (ClassicalPredictor, {"method": "lmi", "friction": "viscous_coulomb"}, ALL,
                        "identified rigid body (LMI, physically consistent) + viscous/Coulomb friction"),
-    "cubic_friction": (ClassicalPredictor, {"method": "lmi", "friction": "cubic"}, BOTH,
+    "cubic_friction": (ClassicalPredictor, {"method": "lmi", "friction": "cubic"}, ALL,
                        "identified rigid body (LMI) + cubic friction (paper ref. [11])"),
     "classical_persistence": (ClassicalPersistencePredictor, {"method": "lmi", "friction": "viscous_coulomb"},
-                              ("forecast",), "tau(t) + cls(t+1) - cls(t), cls = rigid_body_lmi"),
-    "lstm": (LSTMPredictor, {}, BOTH, "2 x 64 LSTM"),
-    "mc_lstm": (McLSTMPredictor, {}, BOTH, "multi-channel LSTM after ref. [14]"),
-    "cnn_lstm": (CNNLSTMPredictor, {}, BOTH, "CNN-LSTM after ref. [14]"),
-    "tcn": (TCNPredictor, {}, BOTH, "TCN, kernel 3, dilations 1,2,4,8"),
-    "cnn_tcn": (CNNTCNPredictor, {}, BOTH, "CNN-TCN (paper Fig. 4)"),
-    "cnn_tcn_opt": (JointwiseCNNTCNPredictor, {}, BOTH, "CNN-TCN, optimised input (paper Sec. V.B, Table II)"),
-    "hybrid": (HybridPredictor, {}, BOTH, "rigid_body_lmi + CNN-TCN on its residual"),
+                              FORECASTS, "tau(t) + cls(t+1) - cls(t), cls = rigid_body_lmi"),
+    "arx": (ARXPredictor, {}, ALL, "linear ARX: ridge on the standardised window (alpha chosen on validation)"),
+    "lstm": (LSTMPredictor, {}, ALL, "2 x 64 LSTM"),
+    "mc_lstm": (McLSTMPredictor, {}, ALL, "multi-channel LSTM after ref. [14]"),
+    "cnn_lstm": (CNNLSTMPredictor, {}, ALL, "CNN-LSTM after ref. [14]"),
+    "tcn": (TCNPredictor, {}, ALL, "TCN, kernel 3, dilations 1,2,4,8"),
+    "cnn_tcn": (CNNTCNPredictor, {}, ALL, "CNN-TCN (paper Fig. 4)"),
+    "cnn_tcn_opt": (JointwiseCNNTCNPredictor, {}, ALL, "CNN-TCN, optimised input (paper Sec. V.B, Table II)"),
+    "hybrid": (HybridPredictor, {}, ALL, "rigid_body_lmi + CNN-TCN on its residual"),
 }
-for _base in ("lstm", "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid"):
+for _base in ("arx", "lstm", "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid"):
     _cls, _kw, _tasks, _desc = REGISTRY[_base]
     _d = _desc + (", increment target" if _base != "hybrid" else ", residual of classical_persistence")
-    REGISTRY[f"{_base}_inc"] = (_cls, {**_kw, "target": "increment"}, ("forecast",), _d)
+    REGISTRY[f"{_base}_inc"] = (_cls, {**_kw, "target": "increment"}, FORECASTS, _d)
 
 TASKS_OF: dict[str, tuple[str, ...]] = {k: v[2] for k, v in REGISTRY.items()}
 

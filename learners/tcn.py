@@ -237,6 +237,13 @@ class JointwiseCNNTCNPredictor(NetworkPredictor):
         self.dilations = tuple(dilations)
         self.dropout = dropout
 
+    def _skip_mask(self, n_features: int, n_joints: int, window: int) -> torch.Tensor:
+        """Output ``i``'s skip path sees joints ``i..n`` only, as its network (the optimised input)."""
+        mask = torch.zeros(n_joints, n_features, window)
+        for i in range(n_joints):
+            mask[i, joint_input_index(n_joints, n_features // n_joints, i)] = 1.0
+        return mask
+
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
         return JointwiseTCNNet(n_joints, n_features // n_joints, self.channels, self.kernel_size, self.dilations,
                                self.dropout, self.conv_channels, self.conv_kernel, fast=self.fast)
@@ -244,7 +251,7 @@ class JointwiseCNNTCNPredictor(NetworkPredictor):
 
 def parameter_report(n_joints: int = 6, task: str = "forecast") -> str:
     """Parameter counts of the paper's CNN-TCN and of the optimised-input models (the paper: about 14%)."""
-    s = 4 if task == "forecast" else 3
+    s = 4 if task.startswith("forecast") else 3
     f = s * n_joints
     normal = count_parameters(CNNTCNPredictor()._build_module(f, n_joints))
     joint = JointwiseCNNTCNPredictor()._build_module(f, n_joints)

@@ -31,11 +31,19 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from benchmark.data.windows import WindowSet
+from learners.windows import WindowSet, is_forecast
 from learners.base import Predictor
+from learners.convergence import (
+    DEFAULT_MIN_REL_IMPROVEMENT,
+    DEFAULT_PATIENCE,
+    EarlyStopping,
+    TrainingFailed,
+    TrainingReport,
+)
 
 TARGETS = ("absolute", "increment")
-LR_SCHEDULES = ("plateau", "none")
+LR_SCHEDULES = ("plateau", "onecycle", "none")
+DEVICES = ("cpu", "cuda", "auto")
 
 
 def available_cpus() -> int:
@@ -52,6 +60,17 @@ def configure_threads(n_threads: int | None = None) -> int:
     if torch.get_num_threads() != n:
         torch.set_num_threads(n)
     return n
+
+
+def resolve_device(device: str) -> str:
+    """``"auto"`` -> ``"cuda"`` when a GPU is visible, else ``"cpu"``; others checked against :data:`DEVICES`."""
+    if device not in DEVICES:
+        raise ValueError(f"device must be one of {DEVICES}, got {device!r}")
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device='cuda' asked for, but torch sees no CUDA device")
+    return device
 
 
 class Standardizer:
@@ -109,78 +128,174 @@ def to_channels_first(x: np.ndarray, scaler: Standardizer, idx: np.ndarray | Non
     return out
 
 
-def _evaluate(module: nn.Module, x: torch.Tensor, y: torch.Tensor, chunk: int = 8192) -> float:
+def _evaluate(module: nn.Module, x: torch.Tensor, y: torch.Tensor, device: torch.device | str = "cpu",
+              chunk: int = 8192) -> float:
     module.eval()
     tot = 0.0
     with torch.inference_mode():
         for s in range(0, x.shape[0], chunk):
-            tot += float(((module(x[s:s + chunk]) - y[s:s + chunk]) ** 2).sum())
+            out = module(x[s:s + chunk].to(device))
+            tot += float(((out - y[s:s + chunk].to(device)) ** 2).sum())
     return tot / max(1, y.numel())
+
+
+GATE_INIT = 0.1
+
+
+class SkipNet(nn.Module):
+    """``net(x) + A vec(x) + b``: a network with a linear skip path over the whole standardised window.
+
+    The skip path is the ARX model inside the network: initialised at the ridge solution (:func:`init_skip`), with
+    the network branch behind a learnable per-output gate initialised at :data:`GATE_INIT`, the network starts close
+    to where the linear baseline ends, and training only learns what is not linear (the skip path stays at the ridge
+    solution). Measured on a synthetic target with a quadratic part (tests): the skip CNN-TCN reached half the MSE
+    of the bare one in the same epochs; a zero gate stalled (no gradient reaches the branch), a gate of 1 started
+    from ARX plus an untrained network's noise.
+    ``mask`` (n_out, F, W) restricts output ``i`` to some input features (the optimised input of the paper)."""
+
+    def __init__(self, net: nn.Module, n_features: int, window: int, n_out: int,
+                 mask: torch.Tensor | None = None) -> None:
+        super().__init__()
+        self.net = net
+        self.skip = nn.Linear(n_features * window, n_out)
+        #: per-output gate on the network branch, small at the start: epoch 0 is the linear model plus a small
+        #: perturbation (0 would block the branch's gradients; 1 adds an untrained network's noise to ARX)
+        self.gate = nn.Parameter(torch.full((n_out,), GATE_INIT))
+        if mask is not None:
+            self.register_buffer("mask", mask.reshape(n_out, n_features * window).float())
+        else:
+            self.mask = None
+
+    def linear(self, x: torch.Tensor) -> torch.Tensor:
+        w = self.skip.weight if self.mask is None else self.skip.weight * self.mask
+        return torch.nn.functional.linear(x.flatten(1), w, self.skip.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.gate * self.net(x) + self.linear(x)
+
+    def forward_plain(self, x: torch.Tensor) -> torch.Tensor:
+        return self.gate * self.net.forward_plain(x) + self.linear(x)
+
+
+def init_skip(skip: SkipNet, xt: torch.Tensor, yt: torch.Tensor, xv: torch.Tensor | None, yv: torch.Tensor | None,
+              max_rows: int = 65536, seed: int = 0) -> float:
+    """Set the skip path to the ridge solution on (a fixed subset of) the training windows, the weight chosen on
+    the validation windows; returns the chosen weight."""
+    from learners.linear import solve_ridge
+
+    g = torch.Generator().manual_seed(seed)
+    idx = torch.randperm(xt.shape[0], generator=g)[:max_rows]
+    z = xt.index_select(0, idx).flatten(1).double().numpy()
+    y = yt.index_select(0, idx).double().numpy()
+    if xv is None:
+        zv, yv_ = z, y
+    else:
+        vi = torch.randperm(xv.shape[0], generator=g)[:max_rows]
+        zv, yv_ = xv.index_select(0, vi).flatten(1).double().numpy(), yv.index_select(0, vi).double().numpy()
+    one = np.ones((z.shape[0], 1))
+    z1, zv1 = np.concatenate([z, one], 1), np.concatenate([zv, np.ones((zv.shape[0], 1))], 1)
+    n_out = y.shape[1]
+    coef = np.zeros((z1.shape[1], n_out))
+    mask = None if skip.mask is None else skip.mask.numpy().astype(bool)
+    alpha = 0.0
+    for cols, outs in ([(np.arange(z1.shape[1]), np.arange(n_out))] if mask is None else
+                       [(np.append(np.flatnonzero(mask[i]), z1.shape[1] - 1), np.array([i])) for i in range(n_out)]):
+        zc, zvc = z1[:, cols], zv1[:, cols]
+        c, alpha, _ = solve_ridge(zc.T @ zc, zc.T @ y[:, outs], zc.shape[0], zvc, yv_[:, outs])
+        coef[np.ix_(cols, outs)] = c
+    with torch.no_grad():
+        skip.skip.weight.copy_(torch.from_numpy(coef[:-1].T.copy()))
+        skip.skip.bias.copy_(torch.from_numpy(coef[-1].copy()))
+    skip.skip.requires_grad_(False)  # Adam's unit-size steps would only pull the least-squares optimum off it
+    return alpha
 
 
 def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torch.Tensor | None,
                  yv: torch.Tensor | None, *, lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
-                 patience: int = 10, lr_schedule: str = "plateau", weight_decay: float = 0.0, seed: int = 0,
-                 progress: bool = True, desc: str = "train", epoch_windows: int | None = None
-                 ) -> list[dict[str, float]]:
-    """Adam + MSE with early stopping on ``(xv, yv)``; restores the best weights; returns the per-epoch history.
+                 patience: int = DEFAULT_PATIENCE, min_rel_improvement: float = DEFAULT_MIN_REL_IMPROVEMENT,
+                 lr_schedule: str = "plateau", weight_decay: float = 0.0, seed: int = 0, progress: bool = True,
+                 desc: str = "train", epoch_windows: int | None = None, device: str = "cpu") -> TrainingReport:
+    """Adam + MSE with early stopping on ``(xv, yv)`` (:mod:`learners.convergence`); restores the best weights;
+    returns the :class:`~learners.convergence.TrainingReport` (learning curve, best epoch, stop reason).
 
     ``xt``: (N, F, W) standardised inputs, ``yt``: (N, n) standardised targets. ``epoch_windows``: windows drawn
-    (without replacement, afresh each epoch) per epoch; None: every window every epoch.
+    (without replacement, afresh each epoch) per epoch; None: every window every epoch. Without validation data
+    the training loss stands in for it. ``device``: where the batches are computed ("cpu" or "cuda").
     """
     if lr_schedule not in LR_SCHEDULES:
         raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {lr_schedule!r}")
     gen = torch.Generator().manual_seed(seed)
-    opt = torch.optim.Adam(module.parameters(), lr=lr, weight_decay=weight_decay)
-    sched = (torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(1, patience // 3),
-                                                        min_lr=lr / 64)
-             if lr_schedule == "plateau" and xv is not None else None)
-    best, best_state, bad = float("inf"), copy.deepcopy(module.state_dict()), 0
-    history: list[dict[str, float]] = []
+    dev = torch.device(device)
+    module.to(dev)
+    opt = torch.optim.Adam([p for p in module.parameters() if p.requires_grad], lr=lr, weight_decay=weight_decay)
     n = xt.shape[0]
+    n_ep = n if epoch_windows is None else min(n, int(epoch_windows))
+    steps = max(1, -(-n_ep // batch_size))
+    if lr_schedule == "plateau" and xv is not None:
+        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(1, patience // 3),
+                                                           min_lr=lr / 64)
+    elif lr_schedule == "onecycle" and lr > 0 and max_epochs > 0:
+        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps * max_epochs)
+    else:
+        sched = None
+    report = TrainingReport(max_epochs=int(max_epochs))
+    xe, ye = (xv, yv) if xv is not None else (xt, yt)
+    report.initial_val_loss = report.best_val_loss = _evaluate(module, xe, ye, dev)
+    stopper = EarlyStopping(patience=patience, min_rel_improvement=min_rel_improvement,
+                            best=report.initial_val_loss if np.isfinite(report.initial_val_loss) else np.inf)
+    best_state = copy.deepcopy(module.state_dict())
+    seen = 0
     t0 = time.perf_counter()
     bar = tqdm(range(1, max_epochs + 1), desc=desc, file=sys.stderr, disable=not progress, leave=False,
                dynamic_ncols=True)
     for epoch in bar:
         module.train()
-        perm = torch.randperm(n, generator=gen)
-        if epoch_windows is not None and epoch_windows < n:
-            perm = perm[:epoch_windows]
-        n_ep = perm.numel()
+        perm = torch.randperm(n, generator=gen)[:n_ep]
         tot = 0.0
         for s in range(0, n_ep, batch_size):
             idx = perm[s:s + batch_size]
-            xb, yb = xt.index_select(0, idx), yt.index_select(0, idx)
+            xb, yb = xt.index_select(0, idx).to(dev), yt.index_select(0, idx).to(dev)
             opt.zero_grad(set_to_none=True)
             loss = torch.mean((module(xb) - yb) ** 2)
             loss.backward()
             opt.step()
+            if isinstance(sched, torch.optim.lr_scheduler.OneCycleLR):
+                sched.step()
             tot += float(loss.detach()) * idx.numel()
+        seen += n_ep
         train_loss = tot / n_ep
-        val_loss = _evaluate(module, xv, yv) if xv is not None else train_loss
+        val_loss = _evaluate(module, xv, yv, dev) if xv is not None else train_loss
         lr_now = opt.param_groups[0]["lr"]
-        history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "lr": lr_now,
-                        "time_s": time.perf_counter() - t0})
+        report.history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "lr": lr_now,
+                               "samples_seen": seen, "time_s": time.perf_counter() - t0})
         bar.set_postfix(train=f"{train_loss:.4g}", val=f"{val_loss:.4g}", lr=f"{lr_now:.2g}")
-        if sched is not None:
+        if not (np.isfinite(train_loss) and np.isfinite(val_loss)):
+            report.stop_reason = "non_finite"
+            break
+        if isinstance(sched, torch.optim.lr_scheduler.ReduceLROnPlateau):
             sched.step(val_loss)
-        if val_loss < best * (1 - 1e-4):
-            best, best_state, bad = val_loss, copy.deepcopy(module.state_dict()), 0
-        else:
-            bad += 1
-            if xv is not None and bad >= patience:
-                break
+        if val_loss < report.best_val_loss:  # the best weights (restored at the end), by the plain comparison
+            best_state = copy.deepcopy(module.state_dict())
+            report.best_epoch, report.best_val_loss = epoch, val_loss
+        if not stopper.update(val_loss) and stopper.should_stop:
+            report.stop_reason = "early_stop"
+            break
     bar.close()
     module.load_state_dict(best_state)
+    module.to("cpu")
     module.eval()
-    return history
+    return report.finish()
 
 
 class NetworkPredictor(Predictor):
     """Base of the neural predictors: standardisation, targets, training loop, save/load.
 
     Training hyperparameters (all keyword arguments): ``target`` ("absolute" | "increment"), ``lr`` (Adam),
-    ``batch_size``, ``max_epochs``, ``patience`` (early stopping, epochs), ``lr_schedule`` ("plateau" | "none"),
+    ``batch_size``, ``max_epochs``, ``patience`` and ``min_rel_improvement`` (the convergence criterion of
+    :mod:`learners.convergence`), ``lr_schedule`` ("plateau" | "onecycle" | "none"), ``device`` ("cpu" default,
+    "cuda", or "auto": cuda when available; CPU results are deterministic), ``linear_skip`` (default True: a linear
+    path over the whole window added to the network's output and initialised at the ridge (ARX) solution, see
+    :class:`SkipNet`; False gives the bare architecture of the paper),
     ``weight_decay``, ``max_train_windows`` (a fixed random subset; None: all), ``epoch_windows`` (windows drawn
     afresh each epoch from the training set; None: all), ``val_fraction`` (when no ``val`` is given), ``seed``,
     ``n_threads`` (None: all available CPUs), ``progress`` (tqdm bar), ``fast`` (use the pruned last-step
@@ -189,10 +304,11 @@ class NetworkPredictor(Predictor):
     """
 
     def __init__(self, target: str = "absolute", lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
-                 patience: int = 10, lr_schedule: str = "plateau", weight_decay: float = 0.0,
+                 patience: int = DEFAULT_PATIENCE, lr_schedule: str = "plateau", weight_decay: float = 0.0,
                  max_train_windows: int | None = None, val_fraction: float = 0.2, seed: int = 0,
                  n_threads: int | None = None, progress: bool = True, fast: bool = True,
-                 epoch_windows: int | None = None) -> None:
+                 epoch_windows: int | None = None, min_rel_improvement: float = DEFAULT_MIN_REL_IMPROVEMENT,
+                 device: str = "cpu", linear_skip: bool = True) -> None:
         self.target = target
         self.lr = lr
         self.batch_size = batch_size
@@ -207,6 +323,9 @@ class NetworkPredictor(Predictor):
         self.progress = progress
         self.fast = fast
         self.epoch_windows = epoch_windows
+        self.min_rel_improvement = min_rel_improvement
+        self.device = device
+        self.linear_skip = linear_skip
 
     @classmethod
     def _param_names(cls) -> list[str]:
@@ -224,6 +343,16 @@ class NetworkPredictor(Predictor):
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def _skip_mask(self, n_features: int, n_joints: int, window: int) -> torch.Tensor | None:
+        """Which input features the skip path of each output may use (None: all)."""
+        return None
+
+    def _module(self, n_features: int, n_joints: int) -> nn.Module:
+        net = self._build_module(n_features, n_joints)
+        if not self.linear_skip:
+            return net
+        return SkipNet(net, n_features, self.window_, n_joints, self._skip_mask(n_features, n_joints, self.window_))
+
     def _needs_tau_last(self, task: str) -> bool:
         return self.target == "increment"
 
@@ -240,7 +369,7 @@ class NetworkPredictor(Predictor):
     def fit(self, train: WindowSet, val: WindowSet | None = None) -> NetworkPredictor:
         if self.target not in TARGETS:
             raise ValueError(f"{type(self).__name__}: target must be one of {TARGETS}, got {self.target!r}")
-        if self.target == "increment" and train.task != "forecast":
+        if self.target == "increment" and not is_forecast(train.task):
             raise ValueError(f"{type(self).__name__}: target='increment' needs the forecast task (tau(t) in the "
                              f"input), got task {train.task!r}")
         self._check(train, fitting=True, need_tau_last=self._needs_tau_last(train.task))
@@ -280,12 +409,19 @@ class NetworkPredictor(Predictor):
         else:
             xv = yv = None
         torch.manual_seed(self.seed)
-        self.module_ = self._build_module(self.n_features_, self.n_joints_)
-        self.history_ = train_module(self.module_, xt, yt, xv, yv, lr=self.lr, batch_size=self.batch_size,
-                                     max_epochs=self.max_epochs, patience=self.patience,
-                                     lr_schedule=self.lr_schedule, weight_decay=self.weight_decay, seed=self.seed,
-                                     progress=self.progress, desc=self.name or type(self).__name__,
-                                     epoch_windows=self.epoch_windows)
+        self.module_ = self._module(self.n_features_, self.n_joints_)
+        if self.linear_skip:
+            self.skip_alpha_ = init_skip(self.module_, xt, yt, xv, yv, seed=self.seed)
+        report = train_module(self.module_, xt, yt, xv, yv, lr=self.lr, batch_size=self.batch_size,
+                              max_epochs=self.max_epochs, patience=self.patience,
+                              min_rel_improvement=self.min_rel_improvement, lr_schedule=self.lr_schedule,
+                              weight_decay=self.weight_decay, seed=self.seed, progress=self.progress,
+                              desc=self.name or type(self).__name__, epoch_windows=self.epoch_windows,
+                              device=resolve_device(self.device))
+        self.training_ = report.to_dict()
+        self.history_ = report.history
+        if report.failed:
+            raise TrainingFailed(report.stop_reason, report)
         return self
 
     def predict_standardised(self, ws: WindowSet, chunk: int = 8192) -> np.ndarray:
@@ -311,7 +447,7 @@ class NetworkPredictor(Predictor):
     # --- save / load -------------------------------------------------------------------------------------------
     def _get_state(self) -> dict[str, Any]:
         return {"task_": self.task_, "n_joints_": self.n_joints_, "window_": self.window_,
-                "n_features_": self.n_features_, "history_": self.history_,
+                "n_features_": self.n_features_, "history_": self.history_, "training_": self.training_,
                 "x_scaler_": (self.x_scaler_.mean, self.x_scaler_.std),
                 "y_scaler_": (self.y_scaler_.mean, self.y_scaler_.std),
                 "module_": {k: v.detach().cpu().clone() for k, v in self.module_.state_dict().items()}}
@@ -319,8 +455,9 @@ class NetworkPredictor(Predictor):
     def _set_state(self, state: dict[str, Any]) -> None:
         for k in ("task_", "n_joints_", "window_", "n_features_", "history_"):
             setattr(self, k, state[k])
+        self.training_ = state.get("training_")
         self.x_scaler_ = Standardizer(*state["x_scaler_"])
         self.y_scaler_ = Standardizer(*state["y_scaler_"])
-        self.module_ = self._build_module(self.n_features_, self.n_joints_)
+        self.module_ = self._module(self.n_features_, self.n_joints_)
         self.module_.load_state_dict(state["module_"])
         self.module_.eval()

@@ -1,15 +1,30 @@
 """Build ``benchmark.pdf`` from a finished run's ``results.json`` (and the tables beside it).
 
 ``python -m reports.build [OUT_DIR]`` rebuilds the report without rerunning anything. The PDF is written with
-matplotlib's PdfPages (no LaTeX needed): a title page from ``templates/title.txt`` with the automatically written
-comparison, the tables, then the figures.
+matplotlib's PdfPages (no LaTeX needed). Pages, in order:
+
+1. the headline: SIMULATED or MEASURED data, the sum over joints of the MAE per split and task (best converged
+   predictor marked, not-converged and failed rows flagged), the convergence flags and the written verdict
+   (``results["summary"]``);
+2. the run (``templates/title.txt``), the twin's data summary, the tables, the failed units (when any), one
+   learning-curve page per (split, task) with network units, identification, excitation, sweeps, comparisons and
+   traces.
+
+Text pages are laid out by :class:`PageFlow`: every line is wrapped to the page width for its font size (monospace
+text by its exact character width, proportional text by measuring it), tables too wide for the page take a smaller
+font or are split into column parts (the first column repeated), and long pages continue onto the next page, so no
+text runs off a page. :func:`text_overflow` checks that for any figure.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 import textwrap
+from collections import defaultdict
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from string import Template
 
@@ -19,102 +34,699 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.text import Text  # noqa: E402
+from matplotlib.transforms import Bbox  # noqa: E402
 
+from benchmark import tables as tables_mod  # noqa: E402
 from reports import figures  # noqa: E402
+from reports.figures import char_em, chars_per_line, wrap_text  # noqa: E402
 
 TEMPLATE = Path(__file__).resolve().parent / "templates" / "title.txt"
 A4_LANDSCAPE = (11.69, 8.27)
+SIMULATED_LABEL = "SIMULATED data (CURA6 twin)"
+MEASURED_LABEL = "MEASURED data"
+
+PT_PER_INCH = 72.0
+MARGIN_X = 32.0  # pt, left and right
+MARGIN_TOP = 30.0
+MARGIN_BOTTOM = 30.0  # the footer sits below it
+LEADING = 1.3  # line height / font size
+COL_SEP = 2  # characters between table columns
+TABLE_SIZES = (7.5, 7.0, 6.5, 6.0, 5.5)  # font sizes a table may take before it is split into column parts
+MAX_CELL = 30  # characters: a wider cell is wrapped within its column (the flexible column excepted)
+
+_STYLE_OK = {}
+_STYLE_BEST = {"weight": "bold"}
+_STYLE_NOT_CONVERGED = {"color": "#9a5200"}
+_STYLE_FAILED = {"color": "firebrick", "weight": "bold"}
+_STYLE_REFERENCE = {"color": "0.35"}
 
 
-def _text_page(pdf: PdfPages, text: str, title: str | None = None, size: float = 8.5) -> None:
-    fig = plt.figure(figsize=A4_LANDSCAPE)
-    y = 0.96
-    if title:
-        fig.text(0.04, y, title, fontsize=14, weight="bold", va="top")
-        y -= 0.05
-    fig.text(0.04, y, text, fontsize=size, va="top", family="monospace")
-    pdf.savefig(fig)
-    plt.close(fig)
+# --- layout check -----------------------------------------------------------------------------------------------
+def _tick_labels(fig: plt.Figure) -> set[int]:
+    ids: set[int] = set()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                ids.update((id(tick.label1), id(tick.label2)))
+    return ids
 
 
-def _table_page(pdf: PdfPages, df: pd.DataFrame, title: str, note: str = "") -> None:
-    fig = plt.figure(figsize=A4_LANDSCAPE)
-    fig.text(0.02, 0.97, title, fontsize=11, weight="bold", va="top")
-    if note:
-        fig.text(0.02, 0.935, note, fontsize=7, va="top", color="firebrick")
-    ax = fig.add_axes([0.01, 0.02, 0.98, 0.88])
-    ax.axis("off")
-    if len(df):
-        tab = ax.table(cellText=df.astype(str).values, colLabels=list(df.columns), loc="upper center",
-                       cellLoc="center")
-        tab.auto_set_font_size(False)
-        tab.set_fontsize(5.2 if df.shape[1] > 12 else 7)
-        tab.auto_set_column_width(list(range(df.shape[1])))
-        tab.scale(1.0, 1.25)
-    pdf.savefig(fig)
-    plt.close(fig)
+def text_overflow(fig: plt.Figure, tol_px: float = 0.5) -> list[str]:
+    """Every text of ``fig`` that does not lie inside the figure (empty when the page is clean).
+
+    Each visible, non-empty text artist's window extent must lie inside the figure; tick labels (which matplotlib
+    keeps for ticks it does not draw) are checked through each Axes' drawn extent instead. Text is measured
+    unhinted, as the PDF sets it (screen hinting would widen a line of monospace by a few per cent).
+    """
+    with matplotlib.rc_context({"text.hinting": "no_hinting"}):
+        return _overflow(fig, tol_px)
 
 
-def build(out_dir: Path) -> Path:
-    """Write ``out_dir/benchmark.pdf`` from ``out_dir/results.json``; return its path."""
-    out_dir = Path(out_dir)
-    res = json.loads((out_dir / "results.json").read_text())
-    run = res["run"]
-    simulated = bool(run["simulated"])
-    banner = ("ALL NUMBERS BELOW COME FROM SIMULATED DATA (the CURA6 twin), not from a real robot."
-              if simulated else f"Measured data: {run['dataset']}.")
+def _overflow(fig: plt.Figure, tol_px: float) -> list[str]:
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    width, height = fig.bbox.width, fig.bbox.height
+    ticks = _tick_labels(fig)
+    problems = []
+
+    def outside(bb: Bbox) -> bool:
+        return bb.x0 < -tol_px or bb.y0 < -tol_px or bb.x1 > width + tol_px or bb.y1 > height + tol_px
+
+    for t in fig.findobj(Text):
+        if id(t) in ticks or not t.get_visible() or not t.get_text().strip():
+            continue
+        bb = t.get_window_extent(renderer)
+        if outside(bb):
+            problems.append(f"text {t.get_text()[:70]!r} spans x {bb.x0:.0f}..{bb.x1:.0f}, y {bb.y0:.0f}..{bb.y1:.0f}"
+                            f" of a {width:.0f} x {height:.0f} px page")
+    for ax in fig.axes:
+        if ax.get_visible():
+            bb = ax.get_tightbbox(renderer)
+            if bb is not None and outside(bb):
+                problems.append(f"axes {ax.get_title()[:50]!r} (with its tick labels) spans x {bb.x0:.0f}..{bb.x1:.0f},"
+                                f" y {bb.y0:.0f}..{bb.y1:.0f} of a {width:.0f} x {height:.0f} px page")
+    return problems
+
+
+# --- page flow --------------------------------------------------------------------------------------------------
+@dataclass
+class Grid:
+    """A table to lay out in monospace: header cells (``\\n`` splits lines), rows of cells, per-cell styles.
+
+    ``repeat``: leading columns repeated in every column part when the table is split; ``flex``: the column (index)
+    that takes the width left over, wrapped (a reason or a note); other cells wider than ``max_cell`` characters
+    are wrapped within their column (the repeated columns excepted); ``row_styles``/``cell_styles``: matplotlib
+    text keywords (weight, color) by row or by (row, column).
+    """
+
+    header: list[str]
+    rows: list[list[str]]
+    row_styles: list[dict] = field(default_factory=list)
+    cell_styles: dict[tuple[int, int], dict] = field(default_factory=dict)
+    repeat: int = 1
+    flex: int | None = None
+    sizes: Sequence[float] = TABLE_SIZES
+    max_cell: int = MAX_CELL
+    split_size: float = 6.5  #: font size of a table split into column parts
+
+
+def _pack(cols: list[int], widths: list[int], budget: int) -> list[list[int]]:
+    """Columns packed greedily, in order, into parts no wider than ``budget`` characters (separators included)."""
+    parts: list[list[int]] = [[]]
+    used = 0
+    for c in cols:
+        need = widths[c] + (COL_SEP if parts[-1] else 0)
+        if parts[-1] and used + need > budget:
+            parts.append([])
+            used, need = 0, widths[c]
+        parts[-1].append(c)
+        used += need
+    return parts
+
+
+class PageFlow:
+    """Lays headings, wrapped paragraphs, preformatted text and tables top-down on A4-landscape pages.
+
+    A page is started whenever the next line does not fit; every page repeats the title ("continued") and the footer.
+    ``pages`` holds the finished figures.
+    """
+
+    def __init__(self, title: str, footer: str = "", size: tuple[float, float] = A4_LANDSCAPE) -> None:
+        self.title = title
+        self.footer = footer
+        self.size = size
+        self.w_pt = size[0] * PT_PER_INCH
+        self.h_pt = size[1] * PT_PER_INCH
+        self.width = self.w_pt - 2 * MARGIN_X
+        self.pages: list[plt.Figure] = []
+        self.fig: plt.Figure | None = None
+        self.y = 0.0
+
+    # low level
+    def _put(self, x: float, y: float, s: str, size: float, family: str = "monospace", **style) -> None:
+        assert self.fig is not None
+        self.fig.text(x / self.w_pt, y / self.h_pt, s, fontsize=size, family=family, va="top", ha="left",
+                      parse_math=False, **style)
+
+    def new_page(self) -> None:
+        """Start a page: the title (wrapped), the footer."""
+        self.fig = plt.figure(figsize=self.size)
+        self.pages.append(self.fig)
+        self.y = self.h_pt - MARGIN_TOP
+        title = self.title if len(self.pages) == 1 else f"{self.title} (continued)"
+        for line in wrap_text(title, self.width, 13, "sans-serif", "bold"):
+            self._put(MARGIN_X, self.y, line, 13, "sans-serif", weight="bold")
+            self.y -= 13 * LEADING
+        self.y -= 4
+        if self.footer:
+            for k, line in enumerate(reversed(wrap_text(self.footer, self.width, 7, "sans-serif", "bold"))):
+                self.fig.text(MARGIN_X / self.w_pt, (8 + 9 * k) / self.h_pt, line, fontsize=7, family="sans-serif",
+                              weight="bold", color="firebrick", va="bottom", ha="left", parse_math=False)
+
+    def ensure(self, height: float) -> None:
+        """Start a new page unless ``height`` points fit below the current position."""
+        if self.fig is None or self.y - height < MARGIN_BOTTOM:
+            self.new_page()
+
+    def space(self, pt: float) -> None:
+        """Vertical space (dropped at a page break)."""
+        if self.fig is not None:
+            self.y -= pt
+
+    # content
+    def heading(self, text: str, size: float = 11.0, keep: int = 3) -> None:
+        """A bold heading, kept on a page with ``keep`` lines of what follows."""
+        lines = wrap_text(text, self.width, size, "sans-serif", "bold")
+        self.ensure(size * LEADING * len(lines) + 8.5 * LEADING * keep)
+        self.text(text, size, "sans-serif", weight="bold")
+        self.space(2)
+
+    def text(self, text: str, size: float = 9.0, family: str = "sans-serif", indent: float = 0.0,
+             hanging: str = "", **style) -> None:
+        """Paragraphs (one per ``\\n``) wrapped to the page width."""
+        for para in text.split("\n"):
+            for line in wrap_text(para, self.width - indent, size, family, style.get("weight", "normal"), hanging):
+                self.ensure(size * LEADING)
+                if line:
+                    self._put(MARGIN_X + indent, self.y, line, size, family, **style)
+                self.y -= size * LEADING
+
+    def preformatted(self, text: str, size: float = 7.0, **style) -> None:
+        """Monospace lines, each wrapped (continuation lines indented under the line's own indentation)."""
+        for raw in text.expandtabs(4).split("\n"):
+            lead = len(raw) - len(raw.lstrip(" "))
+            for line in wrap_text(raw, self.width, size, "monospace", style.get("weight", "normal"),
+                                  " " * (lead + 2)):
+                self.ensure(size * LEADING)
+                if line:
+                    self._put(MARGIN_X, self.y, line, size, "monospace", **style)
+                self.y -= size * LEADING
+
+    def table(self, grid: Grid) -> None:
+        """A table: the largest font of ``grid.sizes`` at which it fits, else split into balanced column parts (at
+        ``grid.split_size``, the first ``grid.repeat`` columns in every part); rows continue onto new pages."""
+        ncol = len(grid.header)
+        if ncol == 0:
+            return
+        natural = [max([len(s) for s in grid.header[c].split("\n")] + [len(r[c]) for r in grid.rows if c < len(r)]
+                       + [1]) for c in range(ncol)]
+        for size in grid.sizes:
+            avail = chars_per_line(self.width, size)
+            widths = self._widths(grid, natural, avail)
+            if sum(widths) + COL_SEP * (ncol - 1) <= avail:
+                self._draw_part(grid, list(range(ncol)), widths, size, "")
+                return
+        size = grid.split_size
+        avail = chars_per_line(self.width, size)
+        keep = list(range(min(grid.repeat, ncol)))
+        widths = self._widths(grid, natural, avail)
+        keep_w = sum(widths[c] for c in keep) + COL_SEP * len(keep)
+        budget = max(8, avail - keep_w)
+        widths = [w if c in keep else min(w, budget) for c, w in enumerate(widths)]
+        rest = list(range(len(keep), ncol))
+        parts = _pack(rest, widths, budget)
+        # the narrowest budget that needs no more parts: balanced parts
+        lo, hi = max([widths[c] for c in rest] + [1]), budget
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if len(_pack(rest, widths, mid)) <= len(parts):
+                hi = mid
+            else:
+                lo = mid + 1
+        parts = [p for p in _pack(rest, widths, lo) if p] or [[]]
+        if grid.flex is not None:  # the flexible column takes what its part leaves over
+            for part in parts:
+                if grid.flex in part:
+                    spare = budget - (sum(widths[c] for c in part) + COL_SEP * (len(part) - 1))
+                    widths[grid.flex] = min(natural[grid.flex], widths[grid.flex] + max(0, spare))
+        for k, part in enumerate(parts):
+            if not part:
+                self._draw_part(grid, keep, widths, size, "")
+                break
+            label = (f"part {k + 1} of {len(parts)}: columns {part[0] + 1}-{part[-1] + 1} of {ncol}"
+                     + (f" ({', '.join(grid.header[c].replace(chr(10), ' ') for c in keep)} repeated)" if keep else ""))
+            self._draw_part(grid, keep + part, widths, size, label)
+            self.space(size * LEADING)
+
+    def _widths(self, grid: Grid, natural: list[int], avail: int) -> list[int]:
+        ncol = len(natural)
+        widths = [w if c == grid.flex or c < grid.repeat else min(w, grid.max_cell) for c, w in enumerate(natural)]
+        # header words are not broken: a column is at least as wide as its longest header word
+        for c in range(ncol):
+            words = grid.header[c].split()
+            widths[c] = max(widths[c], min(max((len(w) for w in words), default=1), grid.max_cell))
+        if grid.flex is not None and grid.flex < ncol:
+            others = sum(w for c, w in enumerate(widths) if c != grid.flex) + COL_SEP * (ncol - 1)
+            widths[grid.flex] = max(min(natural[grid.flex], avail - others), min(20, natural[grid.flex]))
+        cap = max(4, avail // 2)
+        return [min(w, cap) if c < grid.repeat else min(w, avail) for c, w in enumerate(widths)]
+
+    def _draw_part(self, grid: Grid, cols: list[int], widths: list[int], size: float, label: str) -> None:
+        cw = max(char_em("normal"), char_em("bold")) * size
+        line_h = size * LEADING
+        offsets, x = [], 0
+        for c in cols:
+            offsets.append(x)
+            x += widths[c] + COL_SEP
+        total_w = (x - COL_SEP) * cw
+
+        def cell_lines(text: str, width: int) -> list[str]:
+            out: list[str] = []
+            for para in str(text).split("\n"):
+                out += textwrap.wrap(para, width, break_on_hyphens=False) or [""]
+            return out
+
+        head = [cell_lines(grid.header[c], widths[c]) for c in cols]
+        head_h = max(len(h) for h in head) * line_h + 3
+
+        def draw_header() -> None:
+            if label:
+                self._put(MARGIN_X, self.y, label, size, "monospace", style="italic", color="0.3")
+                self.y -= line_h
+            for k in range(len(cols)):
+                for i, line in enumerate(head[k]):
+                    self._put(MARGIN_X + offsets[k] * cw, self.y - i * line_h, line, size, "monospace",
+                              weight="bold")
+            self.y -= head_h - 3
+            self._rule(MARGIN_X, MARGIN_X + total_w, self.y - 1)
+            self.y -= 3
+
+        first = True
+        for i, row in enumerate(grid.rows):
+            cells = [cell_lines(row[c] if c < len(row) else "", widths[c]) for c in cols]
+            h = max(len(cl) for cl in cells) * line_h
+            if first:
+                self.ensure(head_h + h + (line_h if label else 0))
+                draw_header()
+                first = False
+            elif self.y - h < MARGIN_BOTTOM:
+                self.new_page()
+                draw_header()
+            if i % 2 == 1:
+                assert self.fig is not None
+                self.fig.add_artist(Rectangle((MARGIN_X / self.w_pt, (self.y - h + 0.15 * size) / self.h_pt),
+                                              total_w / self.w_pt, h / self.h_pt, transform=self.fig.transFigure,
+                                              facecolor="0.94", edgecolor="none", zorder=-1))
+            base = grid.row_styles[i] if i < len(grid.row_styles) else {}
+            for k, c in enumerate(cols):
+                style = {**base, **grid.cell_styles.get((i, c), {})}
+                for j, line in enumerate(cells[k]):
+                    if line:
+                        self._put(MARGIN_X + offsets[k] * cw, self.y - j * line_h, line, size, "monospace", **style)
+            self.y -= h
+        self._rule(MARGIN_X, MARGIN_X + total_w, self.y + 0.1 * size)
+        self.y -= 3
+
+    def _rule(self, x0: float, x1: float, y: float) -> None:
+        assert self.fig is not None
+        self.fig.add_artist(Line2D([x0 / self.w_pt, x1 / self.w_pt], [y / self.h_pt, y / self.h_pt],
+                                   transform=self.fig.transFigure, lw=0.5, color="0.4"))
+
+
+# --- content helpers --------------------------------------------------------------------------------------------
+def is_simulated(res: dict) -> bool:
+    """Whether the run's data come from a simulator (a run that does not say counts as simulated)."""
+    return bool(res.get("run", {}).get("simulated", res.get("dataset", {}).get("simulated", True)))
+
+
+def data_label(res: dict) -> str:
+    """The run's own label when it names the origin ("SIMULATED data (CURA6 twin)", "MEASURED data (UR10e)"),
+    else "SIMULATED data (CURA6 twin)" or "MEASURED data (<dataset>)"."""
+    run = res.get("run", {})
+    simulated = is_simulated(res)
+    label = str(run.get("label") or res.get("dataset", {}).get("label") or "")
+    if label.startswith(SIMULATED_LABEL.split(" (")[0] if simulated else MEASURED_LABEL):
+        return label
+    if simulated:
+        return SIMULATED_LABEL
+    return f"{MEASURED_LABEL} ({run.get('dataset', 'unknown dataset')})"
+
+
+def _default_noise(res: dict) -> float | None:
+    twin = res.get("run", {}).get("config", {}).get("twin", {})
+    return float(twin["noise_scale"]) if "noise_scale" in twin else None
+
+
+def main_records(res: dict) -> list[dict]:
+    """The records of the main tables: the main group, or any unit at the run's window and noise scale."""
+    run = res.get("run", {})
+    window, noise = run.get("window"), _default_noise(res)
+    return [r for r in res.get("records", []) if r.get("group") == "main" or (
+        window is not None and r.get("window") == window and (noise is None or r.get("noise_scale") == noise))]
+
+
+def _ordered(values: Sequence[str], order: Sequence[str]) -> list[str]:
+    seen = list(dict.fromkeys(values))
+    return [v for v in order if v in seen] + [v for v in seen if v not in order]
+
+
+def split_label(split: str) -> str:
+    """``III: Low-speed, multi-load`` for the paper's splits, else the split's name."""
+    if split in tables_mod.SPLIT_TABLES:
+        num, title = tables_mod.SPLIT_TABLES[split]
+        return f"{num}: {title}"
+    return split
+
+
+def task_label(task: str) -> str:
+    """The display name of a task (``forecast (planned q, qd, qdd at t+1)``, ``inverse dynamics``, ...)."""
+    return tables_mod.TASK_LABELS.get(task, task.replace("_", " "))
+
+
+def _default_filters(res: dict, agg: pd.DataFrame) -> dict[str, str | None]:
+    run_filters = res.get("run", {}).get("filters") or {}
+    out: dict[str, str | None] = {}
+    for task in (agg["task"].unique() if len(agg) else []):
+        out[task] = run_filters.get(task) or tables_mod.default_filter_of(agg[agg["task"] == task]["filter"])
+    return out
+
+
+def headline_grid(res: dict, agg: pd.DataFrame) -> tuple[Grid, list[str]]:
+    """The compact headline table: Σ MAE (mean ± std over seeds) per predictor (rows) and split x task (columns).
+
+    The best converged predictor of each column is bold and starred; not-converged cells carry "†", failed ones read
+    FAILED. Returns the grid and the lines that explain it.
+    """
+    columns = [(s, t) for s in _ordered(list(agg["split"]), list(tables_mod.SPLIT_TABLES))
+               for t in _ordered(list(agg["task"]), list(tables_mod.TASK_LABELS))
+               if ((agg["split"] == s) & (agg["task"] == t)).any()]
+    filters = _default_filters(res, agg)
+    cells: dict[str, dict[int, tuple[str, dict]]] = defaultdict(dict)
+    order: dict[str, list[float]] = defaultdict(list)
+    best_of: dict[int, str] = {}
+    for k, (split, task) in enumerate(columns):
+        sel = agg[(agg["split"] == split) & (agg["task"] == task)]
+        best = tables_mod.best_row(sel, split, task)
+        ranked = sel[sel["status"] == "ok"] if "status" in sel else sel
+        ranked = ranked.sort_values("sum_mae") if "sum_mae" in ranked else ranked.iloc[0:0]
+        for _, r in sel.iterrows():
+            status = tables_mod.row_status(r)
+            name = r["predictor"] + tables_mod.filter_label(str(r["filter"]), filters.get(task))
+            if status == "failed":
+                cells[name][k] = (tables_mod.FAILED_TEXT, _STYLE_FAILED)
+                order[name].append(math.inf)
+                continue
+            std = r.get("sum_mae_std", 0.0)
+            text = f"{r['sum_mae']:.2f}" + (f" ±{std:.2f}" if isinstance(std, float) and std > 0 else "")
+            style = _STYLE_OK
+            if status == "not_converged":
+                text += tables_mod.NOT_CONVERGED_MARK
+                style = _STYLE_NOT_CONVERGED
+            elif best is not None and r.name == best.name:
+                text += " *"
+                style = _STYLE_BEST
+                best_of[k] = name
+            cells[name][k] = (text, style)
+            pos = list(ranked.index).index(r.name) if r.name in ranked.index else len(ranked)
+            order[name].append(pos / max(len(ranked), 1))
+    names = sorted(cells, key=lambda n: (sum(order[n]) / max(len(order[n]), 1), n))
+    header = ["predictor"] + [f"{split_label(s)}\n{task_label(t)}" for s, t in columns]
+    rows, cell_styles = [], {}
+    for i, name in enumerate(names):
+        rows.append([name] + [cells[name].get(k, ("", {}))[0] for k in range(len(columns))])
+        for k in range(len(columns)):
+            if k in cells[name]:
+                cell_styles[(i, k + 1)] = cells[name][k][1]
+        if name in best_of.values():
+            cell_styles[(i, 0)] = _STYLE_BEST
+    row_styles = [{} for _ in rows]
+    noise = _default_noise(res)
+    floors = res.get("noise_floor") or {}
+    if noise is not None and floors:
+        vals = [floors.get(f"{s}@{noise:g}", {}).get("sum_mae") for s, _ in columns]
+        if any(v is not None for v in vals):
+            rows.append(["noise floor (measured vs noise-free τ)"]
+                        + [f"{v:.2f}" if v is not None else "" for v in vals])
+            row_styles.append(_STYLE_REFERENCE)
+    n = int(agg["n_joints"].max()) if "n_joints" in agg and agg["n_joints"].notna().any() else None
+    if is_simulated(res):
+        paper = [tables_mod.PAPER_TABLES.get(s) if t == "forecast" else None for s, t in columns]
+        if any(p is not None and len(p["mae"]) == n for p in paper):
+            rows.append(["CNN-TCN, paper (REAL CURA6, other samples)"]
+                        + [f"{sum(p['mae']):.2f}" if p is not None and len(p["mae"]) == n else "" for p in paper])
+            row_styles.append(_STYLE_REFERENCE)
+    run = res.get("run", {})
+    window = run.get("window")
+    explain = ["Σ MAE [Nm] = sum over joints of the per-joint MAE, mean ± std over seeds"
+               + (f", window {window}" if window is not None else "")
+               + (f", noise x{noise:g}" if noise is not None else "") + ". "
+               "* and bold: the best converged predictor of the column. "
+               f"{tables_mod.NOT_CONVERGED_MARK}: not converged (never ranked). FAILED: no result (see Failed units)."]
+    labelled = sorted({lab for name in names for lab in tables_mod.FILTER_LABELS.values() if f"[{lab}]" in name})
+    if labelled:
+        defaults = ", ".join(f"{task_label(t)}: {tables_mod.FILTER_LABELS.get(f, f)}" for t, f in filters.items() if f)
+        explain.append(", ".join(f"[{lab}]" for lab in labelled) + " rows use another acceleration filter than the "
+                       f"task's default ({defaults}); zero-phase is the paper's look-ahead preprocessing.")
+    return Grid(header=header, rows=rows, row_styles=row_styles, cell_styles=cell_styles, repeat=1,
+                sizes=(8.0, 7.5, 7.0, 6.5, 6.0), max_cell=16), explain
+
+
+def _unit_name(r: dict) -> str:
+    return (f"{r.get('predictor')} ({split_label(r.get('split', '?')).split(':')[0]}, {task_label(r.get('task', '?'))},"
+            f" seed {r.get('seed')}" + (f", window {r['window']}" if r.get("group", "main") != "main" else "") + ")")
+
+
+def convergence_flags(res: dict, limit: int = 24) -> list[str]:
+    """Sentences on the network units that did not converge and the units that failed (all groups)."""
+    recs = res.get("records", [])
+    nets = [r for r in recs if r.get("training")]
+    nc = [r for r in recs if tables_mod.record_status(r) == "not_converged"]
+    failed = [r for r in recs if tables_mod.record_status(r) == "failed"]
+    out = []
+    if nets or nc:
+        if nc:
+            names = [f"{_unit_name(r)}: stop {(r.get('training') or {}).get('stop_reason', '?')}" for r in nc[:limit]]
+            more = f"; and {len(nc) - limit} more" if len(nc) > limit else ""
+            out.append(f"Convergence: {len(nc)} of {len(nets)} network units did not converge "
+                       f"({tables_mod.NOT_CONVERGED_MARK}, never ranked; see the learning curves): "
+                       + "; ".join(names) + more + ".")
+        else:
+            out.append(f"Convergence: all {len(nets)} network units converged (early stopping on validation).")
+    if failed:
+        names = [_unit_name(r) for r in failed[:limit]]
+        more = f"; and {len(failed) - limit} more" if len(failed) > limit else ""
+        out.append(f"FAILED: {len(failed)} of {len(recs)} units have no result (reasons on the Failed units page): "
+                   + "; ".join(names) + more + ".")
+    elif recs:
+        out.append(f"No unit failed ({len(recs)} units).")
+    return out
+
+
+def _headline(res: dict, label: str) -> list[plt.Figure]:
+    flow = PageFlow("torquebench report — headline", footer=label)
+    flow.new_page()
+    flow.text(label + (" — every number in this report comes from the simulator, not from a real robot."
+                       if is_simulated(res) else " — numbers measured on the real robot."),
+              12, "sans-serif", weight="bold", color="firebrick")
+    run = res.get("run", {})
+    flow.text(f"profile {run.get('profile', '?')}, dataset {run.get('dataset', '?')}, seeds {run.get('seeds', '?')}, "
+              f"window {run.get('window', '?')}; reference: \"A Collaborative Robot Torque Prediction Method Based on "
+              "CNN-TCN Model\" (CURA6, Tables III-V).", 8.5, color="0.25")
+    flow.space(4)
+    agg = tables_mod.aggregate(main_records(res))
+    if len(agg):
+        flow.heading("Sum over joints of the MAE per split and task")
+        grid, explain = headline_grid(res, agg)
+        flow.table(grid)
+        for line in explain:
+            flow.text(line, 7.5, color="0.2")
+    else:
+        flow.text("(no scored units)", 9)
+    flow.space(4)
+    for line in convergence_flags(res):
+        flow.text(line, 8.5, weight="bold" if line.startswith("FAILED") else "normal",
+                  color="firebrick" if line.startswith("FAILED") else "black")
+    flow.space(6)
+    flow.heading("Verdict (written automatically from the numbers)")
+    summary = res.get("summary") or []
+    for para in (summary if isinstance(summary, list) else [str(summary)]):
+        flow.text(str(para), 9)
+        flow.space(3)
+    if not summary:
+        flow.text("(no summary)", 9)
+    return flow.pages
+
+
+def _run_page(res: dict, label: str) -> list[plt.Figure]:
+    run = res.get("run", {})
     stage_times = "\n".join(f"  {k:<22} {v:8.1f} s" for k, v in run.get("stage_times", {}).items())
     if "units_compute_s" in run:
-        stage_times += (f"\n  fit + predict time summed over all {run['units_total']} units (resumed ones included): "
-                        f"{run['units_compute_s']:.0f} s")
-    title = Template(TEMPLATE.read_text()).safe_substitute(
-        data_banner=banner, profile=run["profile"], dataset=run["dataset"], config_hash=run["config_hash"],
-        seeds=run["seeds"], window=run["window"], filters=run["filters"], started=run["started"],
-        wall_time=f"{run['wall_s']:.0f} s ({run.get('units_cached', 0)} of {run.get('units_total', 0)} units "
-                  "resumed from the cache of an earlier run, whose time is not included)"
-        if run.get("units_cached") else f"{run['wall_s']:.0f} s", machine=run["machine"], versions=run["versions"],
-        stage_times=stage_times or "  -")
+        stage_times += (f"\n  fit + predict time summed over all {run.get('units_total', '?')} units (resumed ones "
+                        f"included): {run['units_compute_s']:.0f} s")
+    wall = run.get("wall_s")
+    wall_txt = "?" if wall is None else f"{wall:.0f} s"
+    if run.get("units_cached"):
+        wall_txt += (f" ({run['units_cached']} of {run.get('units_total', 0)} units resumed from the cache of an "
+                     "earlier run, whose time is not included)")
+    banner = f"{label}: all numbers come from the simulator, not from a real robot." if is_simulated(res) else (
+        f"{label}.")
+    text = Template(TEMPLATE.read_text()).safe_substitute(
+        data_banner=banner, profile=run.get("profile", "?"), dataset=run.get("dataset", "?"),
+        config_hash=run.get("config_hash", "?"), seeds=run.get("seeds", "?"), window=run.get("window", "?"),
+        filters=run.get("filters", "?"), started=run.get("started", "?"), wall_time=wall_txt,
+        machine=run.get("machine", "?"), versions=run.get("versions", "?"), stage_times=stage_times or "  -")
+    flow = PageFlow("The run", footer=label)
+    flow.preformatted(text, 8)
+    return flow.pages
+
+
+def table_grid(df: pd.DataFrame) -> Grid:
+    """A display table (strings, from :func:`benchmark.tables.paper_table` or its CSV) as a :class:`Grid`."""
+    cols = list(df.columns)
+    rows = [[str(v) for v in r] for r in df.itertuples(index=False)]
+    row_styles = []
+    for r in df.to_dict(orient="records"):
+        status, rank = str(r.get("status", "")), str(r.get("rank", ""))
+        row_styles.append(_STYLE_FAILED if status == tables_mod.FAILED_TEXT else _STYLE_NOT_CONVERGED
+                          if status == tables_mod.STATUS_LABELS["not_converged"] else _STYLE_REFERENCE
+                          if status == "reference" else _STYLE_BEST if rank == "1" else _STYLE_OK)
+    return Grid(header=cols, rows=rows, row_styles=row_styles, repeat=1,
+                flex=cols.index("note") if "note" in cols else None)
+
+
+def _table_pages(res: dict, out_dir: Path, label: str) -> list[plt.Figure]:
+    pages: list[plt.Figure] = []
+    filters = res.get("run", {}).get("filters") or {}
+    for tab in res.get("tables", []):
+        path = out_dir / tab["csv"]
+        flow = PageFlow(tab.get("caption", path.stem), footer=label)
+        flow.new_page()
+        if not path.exists():
+            flow.text(f"(table file {tab['csv']} not found)", 9, color="firebrick")
+            pages += flow.pages
+            continue
+        df = pd.read_csv(path, dtype=str, keep_default_na=False)
+        flow.table(table_grid(df))
+        flow.space(4)
+        notes = tables_mod.table_notes(df, filters.get(tab.get("task", "")))
+        for note in notes:
+            flow.text(note, 7.5, color="0.2")
+        pages += flow.pages
+    return pages
+
+
+def failed_grid(records: list[dict]) -> Grid:
+    """The failed units, one row each, with the reason (wrapped) last."""
+    header = ["split", "task", "predictor", "seed", "window", "noise", "filter", "reason"]
+    rows = [[str(r.get("split", "")), task_label(str(r.get("task", ""))), str(r.get("predictor", "")),
+             str(r.get("seed", "")), str(r.get("window", "")), f"x{r.get('noise_scale', float('nan')):g}",
+             str(r.get("filter", "")), str(r.get("failure") or "no metrics recorded")] for r in records]
+    return Grid(header=header, rows=rows, repeat=3, flex=7, sizes=(8.0, 7.0, 6.0), max_cell=24)
+
+
+def _failed_pages(res: dict, label: str) -> list[plt.Figure]:
+    failed = [r for r in res.get("records", []) if tables_mod.record_status(r) == "failed"]
+    if not failed:
+        return []
+    flow = PageFlow(f"Failed units ({len(failed)}): no metrics, shown as FAILED in every table", footer=label)
+    flow.new_page()
+    flow.table(failed_grid(failed))
+    return flow.pages
+
+
+def learning_curve_groups(res: dict, split: str, task: str) -> dict[str, list[dict]]:
+    """Network units of a (split, task), grouped into panels: predictor, with filter/window/noise when not default."""
+    run = res.get("run", {})
+    window, noise = run.get("window"), _default_noise(res)
+    default_filter = (run.get("filters") or {}).get(task)
+    groups: dict[str, list[dict]] = defaultdict(list)
+    units = [r for r in res.get("records", []) if r.get("training") and r.get("split") == split
+             and r.get("task") == task]
+    def order(r: dict) -> tuple:  # each predictor's main units first, then its filter, window and noise variants
+        return (r.get("predictor", ""), r.get("filter") != default_filter, r.get("window") != window,
+                r.get("noise_scale") != noise, r.get("window", 0), r.get("noise_scale", 0.0), str(r.get("seed")))
+
+    for r in sorted(units, key=order):
+        name = r.get("predictor", "?") + tables_mod.filter_label(str(r.get("filter", "")), default_filter)
+        if window is not None and r.get("window") != window:
+            name += f", window {r.get('window')}"
+        if noise is not None and r.get("noise_scale") != noise:
+            name += f", noise x{r.get('noise_scale', 0):g}"
+        groups[name].append(r)
+    return dict(groups)
+
+
+def _learning_curve_pages(res: dict, simulated: bool) -> Iterator[plt.Figure]:
+    recs = [r for r in res.get("records", []) if r.get("training")]
+    for split in _ordered([r.get("split", "") for r in recs], list(tables_mod.SPLIT_TABLES)):
+        tasks = [r.get("task", "") for r in recs if r.get("split") == split]
+        for task in _ordered(tasks, list(tables_mod.TASK_LABELS)):
+            groups = learning_curve_groups(res, split, task)
+            if groups:
+                yield from figures.learning_curves(groups, f"Learning curves: {split_label(split)}, "
+                                                   f"{task_label(task)}", simulated)
+
+
+def _text_pages(title: str, text: str, label: str, size: float) -> list[plt.Figure]:
+    flow = PageFlow(title, footer=label)
+    flow.preformatted(text, size)
+    return flow.pages
+
+
+def iter_pages(out_dir: Path, res: dict) -> Iterator[plt.Figure]:
+    """Every page of the report, in order, as matplotlib figures (the caller saves and closes them)."""
+    simulated = is_simulated(res)
+    label = data_label(res)
+    yield from _headline(res, label)
+    yield from _run_page(res, label)
+    if "twin_summary" in res:
+        yield from _text_pages("Data: the CURA6 twin (SIMULATED)", res["twin_summary"], label, 6.5)
+    if "dataset_summary" in res:
+        yield from _text_pages(f"Data: {label}", res["dataset_summary"], label, 6.5)
+    yield from _table_pages(res, out_dir, label)
+    yield from _failed_pages(res, label)
+    yield from _learning_curve_pages(res, simulated)
+    if "identification" in res:
+        ident = res["identification"]
+        yield from _text_pages(ident.get("title", "Identification"), ident.get("text", ""), label, 7.0)
+        if ident.get("validation"):
+            yield figures.identification_residuals(ident, simulated)
+    if res.get("excitation"):
+        yield figures.excitation(res["excitation"])
+    recs = res.get("records", [])
+    for sw in res.get("sweeps", []):
+        fn = figures.window_sweep if sw["kind"] == "window_sweep" else figures.noise_sweep
+        yield fn(recs, sw, simulated)
+    if res.get("comparisons"):
+        agg_rows = tables_mod.aggregate(main_records(res)).to_dict(orient="records")
+        for cmp_ in res["comparisons"]:
+            yield figures.mae_comparison(agg_rows, cmp_["split"], cmp_["task"], cmp_["predictors"], simulated)
+    for tr in res.get("traces", []):
+        yield figures.traces(tr, tr["title"], simulated)
+
+
+def build(out_dir: Path, check_layout: bool = False,
+          on_page: Callable[[int, plt.Figure], None] | None = None) -> Path:
+    """Write ``out_dir/benchmark.pdf`` from ``out_dir/results.json``; return its path.
+
+    ``check_layout``: raise ``ValueError`` naming the page and text when any text runs off its page (slower: every
+    page is drawn once more). ``on_page(number, figure)`` is called for every page before it is written.
+    """
+    out_dir = Path(out_dir)
+    res = json.loads((out_dir / "results.json").read_text())
     pdf_path = out_dir / "benchmark.pdf"
     tmp = out_dir / ".benchmark.pdf.tmp"
+    problems: list[str] = []
     with PdfPages(tmp) as pdf:
-        _text_page(pdf, title, "torquebench report")
-        summary = "\n".join(textwrap.fill(p, 140) for p in res.get("summary", []))
-        _text_page(pdf, summary or "(no summary)", "Comparison (written automatically from the numbers)", 8)
-        if "twin_summary" in res:
-            _text_page(pdf, res["twin_summary"], "Data: the CURA6 twin (simulated)", 5.8)
-        for tab in res.get("tables", []):
-            df = pd.read_csv(out_dir / tab["csv"], dtype=str, keep_default_na=False)
-            _table_page(pdf, df, tab["caption"], banner if simulated else "")
-        if "identification" in res:
-            ident = res["identification"]
-            _text_page(pdf, ident.get("text", ""), ident.get("title", "Identification"), 7.5)
-            if ident.get("validation"):
-                fig = figures.identification_residuals(ident, simulated)
-                pdf.savefig(fig)
-                plt.close(fig)
-        if res.get("excitation"):
-            fig = figures.excitation(res["excitation"])
+        for k, fig in enumerate(iter_pages(out_dir, res), start=1):
+            if check_layout:
+                problems += [f"page {k}: {p}" for p in text_overflow(fig)]
+            if on_page is not None:
+                on_page(k, fig)
             pdf.savefig(fig)
             plt.close(fig)
-        recs = res.get("records", [])
-        for sw in res.get("sweeps", []):
-            fn = figures.window_sweep if sw["kind"] == "window_sweep" else figures.noise_sweep
-            fig = fn(recs, sw, simulated)
-            pdf.savefig(fig)
-            plt.close(fig)
-        for cmp_ in res.get("comparisons", []):
-            fig = figures.mae_comparison(res["aggregate"], cmp_["split"], cmp_["task"], cmp_["predictors"], simulated)
-            pdf.savefig(fig)
-            plt.close(fig)
-        for tr in res.get("traces", []):
-            fig = figures.traces(tr, tr["title"], simulated)
-            pdf.savefig(fig)
-            plt.close(fig)
+    if problems:
+        tmp.unlink(missing_ok=True)
+        raise ValueError("text runs off the page:\n" + "\n".join(problems))
     tmp.replace(pdf_path)
     return pdf_path
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m reports.build [OUT_DIR]``: rebuild the PDF of a finished run."""
     argv = sys.argv[1:] if argv is None else argv
     out = Path(argv[0]) if argv else Path(__file__).resolve().parent / "out"
     print(build(out))

@@ -1,19 +1,80 @@
-"""Figure functions of the report. Each takes plain data (from ``results.json``) and returns a matplotlib Figure."""
+"""Figure functions of the report. Each takes plain data (from ``results.json``) and returns a matplotlib Figure
+(or, for pages that continue, a list of them). The number of joints is read from the data, never assumed."""
 
 from __future__ import annotations
 
+import math
+import textwrap
 from collections import defaultdict
+from functools import cache
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.font_manager import FontProperties  # noqa: E402
+from matplotlib.textpath import TextToPath  # noqa: E402
+from matplotlib.ticker import EngFormatter  # noqa: E402
+
+from benchmark.tables import NOT_CONVERGED_MARK, record_status  # noqa: E402
 
 SIM_NOTE = "SIMULATED data (CURA6 twin)"
+A4_LANDSCAPE = (11.69, 8.27)
+MEASURE_SAFETY = 0.98  # proportional text is wrapped to this fraction of the width it may take
 
 
-def _stamp(fig, simulated: bool) -> None:
+# --- text measurement and wrapping ------------------------------------------------------------------------------
+@cache
+def char_em(weight: str = "normal") -> float:
+    """Advance of one monospace character, in units of the font size (measured, not assumed)."""
+    prop = FontProperties(family="monospace", size=10.0, weight=weight)
+    width = TextToPath().get_text_width_height_descent("M" * 100, prop, ismath=False)[0]
+    return width / 1000.0
+
+
+def text_width(text: str, size: float, family: str = "sans-serif", weight: str = "normal") -> float:
+    """Width of ``text`` set in one line at ``size`` points, in points."""
+    if family == "monospace":
+        return len(text) * char_em(weight) * size
+    prop = FontProperties(family=family, size=size, weight=weight)
+    return TextToPath().get_text_width_height_descent(text, prop, ismath=False)[0]
+
+
+def chars_per_line(width_pt: float, size: float) -> int:
+    """How many monospace characters at ``size`` fit in ``width_pt``."""
+    return max(1, int(width_pt / (max(char_em("normal"), char_em("bold")) * size)))
+
+
+def wrap_text(text: str, width_pt: float, size: float, family: str = "sans-serif", weight: str = "normal",
+              subsequent_indent: str = "") -> list[str]:
+    """``text`` (one paragraph) wrapped into lines no wider than ``width_pt`` at ``size`` points.
+
+    Monospace: :func:`textwrap.wrap` to the exact number of characters; leading indentation is kept. Proportional
+    fonts: wrapped to an estimate of characters, then narrowed until every line measures inside the width.
+    """
+    if not text.strip():
+        return [""]
+    if family == "monospace":
+        n = chars_per_line(width_pt, size)
+        return textwrap.wrap(text, n, subsequent_indent=subsequent_indent[: max(0, n // 2)],
+                             break_on_hyphens=False) or [""]
+    limit = width_pt * MEASURE_SAFETY
+    n = max(1, int(limit / (0.45 * size)))
+    while True:
+        lines = textwrap.wrap(text, n, subsequent_indent=subsequent_indent, break_on_hyphens=False) or [""]
+        widest = max(text_width(ln, size, family, weight) for ln in lines)
+        if widest <= limit or n == 1:
+            return lines
+        n = max(1, min(n - 1, int(n * limit / widest)))
+
+
+def fit_text(text: str, width_in: float, size: float, weight: str = "normal") -> str:
+    """``text`` wrapped (lines joined by newlines) to fit ``width_in`` inches at ``size`` points."""
+    return "\n".join(wrap_text(text, width_in * 72.0, size, "sans-serif", weight))
+
+
+def _stamp(fig: plt.Figure, simulated: bool) -> None:
     if simulated:
         fig.text(0.99, 0.005, SIM_NOTE, ha="right", va="bottom", fontsize=7, color="firebrick")
 
@@ -24,58 +85,95 @@ def _in_sweep(r: dict, sw: dict) -> bool:
             and r["seed"] in sw["seeds"])
 
 
-def _sweep_figure(series: dict, xlabel: str, title: str, simulated: bool) -> plt.Figure:
-    """Sum MAE (mean +- std over seeds) against the swept quantity, one line per predictor (persistence bold)."""
+def _sweep_figure(series: dict, xlabel: str, title: str, simulated: bool,
+                  flagged: set[str] | None = None) -> plt.Figure:
+    """Sum MAE (mean +- std over seeds) against the swept quantity, one line per predictor (persistence bold).
+
+    ``flagged``: predictors with a not-converged unit in the sweep (dashed, labelled "†").
+    """
+    flagged = flagged or set()
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, by_x in sorted(series.items()):
         xs = sorted(by_x)
+        label = f"{name}{NOT_CONVERGED_MARK} (not converged)" if name in flagged else name
         ax.errorbar(xs, [np.mean(by_x[x]) for x in xs], yerr=[np.std(by_x[x]) for x in xs], marker="o", capsize=3,
-                    label=name, lw=2.5 if name == "persistence" else 1.2)
+                    label=label, lw=2.5 if name == "persistence" else 1.2, ls="--" if name in flagged else "-")
+    if not series:
+        ax.text(0.5, 0.5, "no scored units", transform=ax.transAxes, ha="center", va="center")
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("sum of six-joint MAE [Nm]")
-    ax.set_title(title)
+    ax.set_ylabel("Σ MAE over joints [Nm]")
+    ax.set_title(fit_text(title, 6.0, 12))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    if series:
+        ax.legend(fontsize=7)
     _stamp(fig, simulated)
     fig.tight_layout()
     return fig
 
 
-def window_sweep(records: list[dict], sw: dict, simulated: bool) -> plt.Figure:
-    """Sum of six-joint MAE against window length, one line per predictor (the paper's Fig. 5)."""
-    series: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
+def _sweep_series(records: list[dict], sw: dict, x_key: str, same_key: str) -> tuple[dict, set[str]]:
+    """Σ MAE by predictor and swept value (failed units left out), and the predictors with a not-converged unit."""
+    series: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
+    flagged: set[str] = set()
     for r in records:
-        if _in_sweep(r, sw) and r["noise_scale"] == sw["noise_scale"]:
-            series[r["predictor"]][r["window"]].append(r["metrics"]["all"]["sum_mae"])
-    return _sweep_figure(series, "window length [samples]", f"Window sweep ({sw['split']}, {sw['task']})", simulated)
+        if _in_sweep(r, sw) and r[same_key] == sw[same_key]:
+            status = record_status(r)
+            if status == "failed":
+                continue
+            if status == "not_converged":
+                flagged.add(r["predictor"])
+            series[r["predictor"]][r[x_key]].append(r["metrics"]["all"]["sum_mae"])
+    return series, flagged
+
+
+def window_sweep(records: list[dict], sw: dict, simulated: bool) -> plt.Figure:
+    """Sum over joints of the MAE against window length, one line per predictor (the paper's Fig. 5)."""
+    series, flagged = _sweep_series(records, sw, "window", "noise_scale")
+    return _sweep_figure(series, "window length [samples]", f"Window sweep ({sw['split']}, {sw['task']})", simulated,
+                         flagged)
 
 
 def noise_sweep(records: list[dict], sw: dict, simulated: bool) -> plt.Figure:
     """Sum MAE against the twin's current-noise scale: where each learner overtakes persistence."""
-    series: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for r in records:
-        if _in_sweep(r, sw) and r["window"] == sw["window"]:
-            series[r["predictor"]][r["noise_scale"]].append(r["metrics"]["all"]["sum_mae"])
+    series, flagged = _sweep_series(records, sw, "noise_scale", "window")
     return _sweep_figure(series, "current-noise scale (x default)", f"Noise sweep ({sw['split']}, {sw['task']})",
-                         simulated)
+                         simulated, flagged)
+
+
+def _n_joints_of_rows(rows: list[dict]) -> int:
+    n = 0
+    while any(_finite(r.get(f"mae{n + 1}")) for r in rows):
+        n += 1
+    return n
+
+
+def _finite(x: object) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(float(x))
 
 
 def mae_comparison(agg_rows: list[dict], split: str, task: str, predictors: list[str], simulated: bool) -> plt.Figure:
     """Per-joint MAE bars for selected predictors (the paper's Fig. 7)."""
-    rows = [r for r in agg_rows if r["split"] == split and r["task"] == task and r["predictor"] in predictors]
+    rows = [r for r in agg_rows if r["split"] == split and r["task"] == task and r["predictor"] in predictors
+            and r.get("status", "ok") != "failed" and _finite(r.get("mae1"))]
     fig, ax = plt.subplots(figsize=(8, 4))
     width = 0.8 / max(len(rows), 1)
-    joints = np.arange(1, 7)
+    joints = np.arange(1, _n_joints_of_rows(rows) + 1)
     for k, r in enumerate(rows):
         mae = [r[f"mae{j}"] for j in joints]
-        err = [r[f"mae{j}_std"] for j in joints]
-        ax.bar(joints - 0.4 + width * (k + 0.5), mae, width, yerr=err, capsize=2, label=r["predictor"])
+        err = [r.get(f"mae{j}_std", 0.0) for j in joints]
+        label = r["predictor"] + (f" [{r['filter']}]" if r.get("filter") and len({q.get("filter") for q in rows}) > 1
+                                  else "")
+        label += f"{NOT_CONVERGED_MARK} (not converged)" if r.get("status") == "not_converged" else ""
+        ax.bar(joints - 0.4 + width * (k + 0.5), mae, width, yerr=err, capsize=2, label=label)
+    if not rows:
+        ax.text(0.5, 0.5, "no scored units", transform=ax.transAxes, ha="center", va="center")
     ax.set_xticks(joints)
     ax.set_xlabel("joint")
     ax.set_ylabel("MAE [Nm]")
     ax.set_yscale("log")
-    ax.set_title(f"Per-joint MAE ({split}, {task})")
-    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(fit_text(f"Per-joint MAE ({split}, {task})", 7.0, 12))
+    if rows:
+        ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3, axis="y")
     _stamp(fig, simulated)
     fig.tight_layout()
@@ -86,17 +184,25 @@ def traces(trace: dict, title: str, simulated: bool) -> plt.Figure:
     """Predicted vs measured torque of one test clip, one panel per joint."""
     t = np.asarray(trace["t"])
     meas = np.asarray(trace["measured"])
-    fig, axes = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
-    for j, ax in enumerate(axes.T.ravel()):
+    n = meas.shape[1]
+    nrows = -(-n // 2)
+    fig, axes = plt.subplots(nrows, 2, figsize=(10, max(4.0, 2.2 * nrows + 0.4)), sharex=True, squeeze=False)
+    cells = list(axes.T.ravel())  # column-major: joints 1.. down the left column, then the right one
+    for j, ax in enumerate(cells[:n]):
         ax.plot(t, meas[:, j], color="k", lw=1.2, label="measured")
         for name, pred in trace["predictions"].items():
             ax.plot(t, np.asarray(pred)[:, j], lw=0.9, label=name)
         ax.set_ylabel(f"τ{j + 1} [Nm]")
         ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("t [s]")
-    axes[-1, 1].set_xlabel("t [s]")
+    for ax in cells[n:]:
+        ax.set_visible(False)
+    for col in range(2):
+        visible = [ax for ax in axes[:, col] if ax.get_visible()]
+        if visible:
+            visible[-1].set_xlabel("t [s]")
+            visible[-1].tick_params(labelbottom=True)
     axes[0, 0].legend(fontsize=6)
-    fig.suptitle(title)
+    fig.suptitle(fit_text(title, 9.0, 12))
     _stamp(fig, simulated)
     fig.tight_layout()
     return fig
@@ -113,7 +219,8 @@ def excitation(exc: dict) -> plt.Figure:
     axes[-1].set_xlabel("t [s]")
     rnd = exc.get("cond_random") or []
     extra = f"; random feasible: median {np.median(rnd):.3g}" if rnd else ""
-    axes[0].set_title(f"Optimised Fourier excitation: cond(base regressor) = {exc['cond']:.3g}{extra}")
+    title = f"Optimised Fourier excitation: cond(base regressor) = {exc['cond']:.3g}{extra}"
+    axes[0].set_title(fit_text(title, 6.8, 12))
     fig.tight_layout()
     return fig
 
@@ -129,9 +236,100 @@ def identification_residuals(ident: dict, simulated: bool) -> plt.Figure:
     ax.set_xticks(joints)
     ax.set_xlabel("joint")
     ax.set_ylabel("validation RMSE / RMS torque [%]")
-    ax.set_title(ident.get("title", "Identification residuals"))
+    ax.set_title(fit_text(ident.get("title", "Identification residuals"), 7.0, 12))
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3, axis="y")
     _stamp(fig, simulated)
     fig.tight_layout()
     return fig
+
+
+# --- learning curves -------------------------------------------------------------------------------------------
+def _finite_positive(xs: list, ys: list) -> tuple[list, list]:
+    pts = [(x, y) for x, y in zip(xs, ys) if _finite(x) and _finite(y) and y > 0]
+    return [p[0] for p in pts], [p[1] for p in pts]
+
+
+def _curve_panel(ax: plt.Axes, title: str, units: list[dict], width_in: float) -> None:
+    """One panel: training (thin) and validation (thick) loss of each unit against samples seen."""
+    any_data = False
+    flagged = False
+    by_samples = all("samples_seen" in h for u in units for h in (u["training"].get("history") or []))
+    x_key = "samples_seen" if by_samples else "epoch"
+    for i, u in enumerate(units):
+        tr = u["training"]
+        hist = tr.get("history") or []
+        status = record_status(u)
+        bad = status != "ok"
+        flagged |= bad
+        color = f"C{i % 10}"
+        ls = "--" if bad else "-"
+        xs = [h.get(x_key) for h in hist]
+        xv, yv = _finite_positive(xs, [h.get("val_loss") for h in hist])
+        xt, yt = _finite_positive(xs, [h.get("train_loss") for h in hist])
+        init = tr.get("initial_val_loss")
+        if _finite(init) and init > 0:
+            xv, yv = [0] + xv, [init] + yv
+            ax.plot([0], [init], "o", mfc="none", color=color, ms=4)
+        stop = tr.get("stop_reason", "?")
+        label = f"seed {u.get('seed')}: {stop}"
+        if status == "not_converged":
+            label += ", NOT CONVERGED"
+        elif status == "failed":
+            label += ", FAILED"
+        if len(hist) == 0 or (not xv and not xt):
+            label += " (no finite loss)" if hist else " (no epochs)"
+            ax.plot([], [], ls, color=color, label=label)
+            continue
+        any_data = True
+        ax.plot(xv, yv, ls, color=color, lw=1.4, label=label)
+        ax.plot(xt, yt, ls, color=color, lw=0.7, alpha=0.55)
+        best = next((h for h in hist if h.get("epoch") == tr.get("best_epoch")), None)
+        if tr.get("best_epoch") == 0 and _finite(init):  # the initialised network was the best
+            best = {x_key: 0, "val_loss": init}
+        if best is not None and _finite(best.get(x_key)) and _finite(best.get("val_loss")) and best["val_loss"] > 0:
+            ax.plot([best[x_key]], [best["val_loss"]], marker="*", ms=10, color=color, mec="k", mew=0.5, ls="none")
+    if any_data:
+        ax.set_yscale("log")
+    else:
+        ax.text(0.5, 0.5, "no finite losses recorded", transform=ax.transAxes, ha="center", va="center", fontsize=7)
+    if by_samples:
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+    ax.set_title(fit_text(title + (f" {NOT_CONVERGED_MARK}" if flagged else ""), width_in, 8), fontsize=8,
+                 color="#9a5200" if flagged else "black")
+    ax.set_xlabel("samples seen" if by_samples else "epoch", fontsize=7)
+    ax.set_ylabel("loss", fontsize=7)
+    ax.tick_params(labelsize=6)
+    ax.grid(alpha=0.3, which="both", lw=0.4)
+    ax.legend(fontsize=5.5, loc="upper right", framealpha=0.7)
+
+
+def learning_curves(groups: dict[str, list[dict]], title: str, simulated: bool,
+                    per_page: int = 12) -> list[plt.Figure]:
+    """Training and validation loss against samples seen (log y) of every network unit, one panel per group.
+
+    ``groups``: panel title -> unit records with ``training``. The best epoch is starred, the loss before training
+    is a ring at 0 samples, not-converged and failed units are dashed and labelled. More than ``per_page`` panels
+    continue onto further pages.
+    """
+    names = list(groups)
+    chunks = [names[i:i + per_page] for i in range(0, len(names), per_page)] or [[]]
+    figs = []
+    for k, chunk in enumerate(chunks):
+        n = max(len(chunk), 1)
+        ncols = min(4, n, max(1, math.ceil(math.sqrt(1.5 * n))))
+        nrows = -(-n // ncols)
+        fig, axes = plt.subplots(nrows, ncols, figsize=A4_LANDSCAPE, squeeze=False)
+        for ax, name in zip(axes.ravel(), chunk):
+            _curve_panel(ax, name, groups[name], 0.85 * A4_LANDSCAPE[0] / ncols)
+        for ax in axes.ravel()[len(chunk):]:
+            fig.delaxes(ax)
+        fig.suptitle(fit_text(title + (f" (page {k + 1} of {len(chunks)})" if len(chunks) > 1 else ""), 11.0, 11),
+                     fontsize=11)
+        fig.text(0.01, 0.005, "thick: validation loss; thin: training loss; ★ best epoch (weights kept); "
+                 "○ validation loss before training; dashed: not converged or failed.", fontsize=6.5,
+                 ha="left", va="bottom")
+        _stamp(fig, simulated)
+        fig.tight_layout(rect=(0, 0.025, 1, 0.97))
+        figs.append(fig)
+    return figs

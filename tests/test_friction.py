@@ -36,7 +36,8 @@ def trajectory(robot, n_samples: int = 2000, seed: int = 8) -> tuple[np.ndarray,
 
 
 def test_registry_and_unknown_name():
-    assert set(FRICTION_MODELS) == {"none", "viscous_coulomb", "stribeck", "cubic"}
+    assert set(FRICTION_MODELS) == {"none", "viscous", "viscous_coulomb", "stribeck", "cubic"}
+    assert get_friction_model("viscous_coulomb_offset") is get_friction_model("viscous_coulomb")
     with pytest.raises(ValueError, match="expected one of"):
         get_friction_model("dahl")
 

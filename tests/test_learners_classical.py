@@ -36,11 +36,12 @@ def trajectory(robot, n_samples: int = 300, seed: int = 0, bias: float = 0.0):
 
 
 def windows_of(q, qd, qdd, tau, task: str = "forecast", w: int = W) -> WindowSet:
-    """Windows in the layout of benchmark.data.windows, built here: forecast rows t-W+1..t, target t+1."""
+    """Windows in the layout of learners.windows, built here: forecast rows t-W+1..t, target t+1; planned
+    forecast rows hold kinematics one step ahead of the torque."""
     k = np.concatenate([q, qd, qdd], axis=1)
     n_t = q.shape[0]
-    if task == "forecast":
-        full = np.concatenate([k, tau], axis=1)
+    if task in ("forecast", "forecast_planned"):
+        full = np.concatenate([k, tau], axis=1) if task == "forecast" else np.concatenate([k[1:], tau[:-1]], 1)
         x = np.stack([full[s:s + w] for s in range(n_t - w)])
         return WindowSet(x=x, y=tau[w:], k_next=k[w:], task=task, tau_last=tau[w - 1:-1].copy())
     x = np.stack([k[s + 1:s + 1 + w] for s in range(n_t - w)])
@@ -57,7 +58,7 @@ def test_persistence_is_last_torque(robot) -> None:
         PersistencePredictor().fit(windows_of(*trajectory(robot, 60), task="inverse_dynamics"))
 
 
-@pytest.mark.parametrize("task", ["forecast", "inverse_dynamics"])
+@pytest.mark.parametrize("task", ["forecast_planned", "inverse_dynamics"])
 @pytest.mark.parametrize("friction", ["none", "viscous_coulomb"])
 def test_ols_rigid_body_is_exact_on_rnea_torque(robot, task: str, friction: str) -> None:
     train = windows_of(*trajectory(robot, 300, seed=1), task=task)
@@ -68,9 +69,26 @@ def test_ols_rigid_body_is_exact_on_rnea_torque(robot, task: str, friction: str)
     assert p.predict(test).shape == test.y.shape
 
 
-def test_lmi_and_cubic_fit_rnea_torque_closely(robot) -> None:
+def test_causal_forecast_classical_sees_nothing_after_t(robot) -> None:
+    """Strictly causal forecast: the model extrapolates 2 cls(t) - cls(t-1); the t+1 kinematics are not read."""
     train = windows_of(*trajectory(robot, 300, seed=1))
     test = windows_of(*trajectory(robot, 80, seed=2))
+    for name in ("rigid_body_ols", "classical_persistence"):
+        p = make(name, friction="none", robot=robot, method="ols").fit(train)
+        a = p.predict(test)
+        scrambled = WindowSet(x=test.x, y=test.y * 0, k_next=np.random.default_rng(0).normal(size=test.k_next.shape),
+                              task="forecast", tau_last=test.tau_last)
+        assert np.array_equal(p.predict(scrambled), a)
+    cls = make("rigid_body_ols", friction="none", robot=robot).fit(train)
+    at = lambda r: robot.rnea(*np.split(test.x[:, r, :18], 3, 1))  # noqa: E731
+    assert np.allclose(cls.predict(test), 2 * at(-1) - at(-2), atol=1e-6)
+    err = np.abs(cls.predict(test) - test.y).mean()
+    assert 0 < err < 0.2 * np.abs(test.y).mean()  # a one-step extrapolation: close, not exact
+
+
+def test_lmi_and_cubic_fit_rnea_torque_closely(robot) -> None:
+    train = windows_of(*trajectory(robot, 300, seed=1), task="forecast_planned")
+    test = windows_of(*trajectory(robot, 80, seed=2), task="forecast_planned")
     rms = np.sqrt(np.mean(test.y ** 2))
     for name in ("rigid_body_lmi", "cubic_friction"):
         err = make(name, robot=robot).fit(train).predict(test) - test.y
@@ -78,14 +96,14 @@ def test_lmi_and_cubic_fit_rnea_torque_closely(robot) -> None:
 
 
 def test_classical_persistence_cancels_a_persistent_model_error(robot) -> None:
-    clean = windows_of(*trajectory(robot, 300, seed=1))
-    biased = windows_of(*trajectory(robot, 80, seed=2, bias=0.7))  # unmodelled constant torque per joint
+    clean = windows_of(*trajectory(robot, 300, seed=1), task="forecast_planned")
+    biased = windows_of(*trajectory(robot, 80, seed=2, bias=0.7), task="forecast_planned")  # unmodelled torque
     cls = make("rigid_body_ols", friction="none", robot=robot).fit(clean)
     cp = make("classical_persistence", method="ols", friction="none", robot=robot).fit(clean)
     bias = 0.7 * np.arange(1, 7)
     assert np.allclose(cls.predict(biased) - biased.y, -bias, atol=1e-8)  # classical misses the bias
     assert np.abs(cp.predict(biased) - biased.y).max() < 1e-8 * np.abs(biased.y).max()  # ...this cancels it
-    expected = biased.tau_last + cls.predict(biased) - cls.model_.predict(*np.split(biased.x[:, -1, :18], 3, 1))
+    expected = biased.tau_last + cls.predict(biased) - cls.model_.predict(*np.split(biased.x[:, -2, :18], 3, 1))
     assert np.allclose(cp.predict(biased), expected)
     with pytest.raises(ValueError, match="forecast"):
         make("classical_persistence").fit(windows_of(*trajectory(robot, 60), task="inverse_dynamics"))
@@ -94,11 +112,11 @@ def test_classical_persistence_cancels_a_persistent_model_error(robot) -> None:
 def test_hybrid_learns_the_physics_residual(robot, tmp_path) -> None:
     rng = np.random.default_rng(5)
     q, qd, qdd, tau = trajectory(robot, 300, seed=1)
-    ws = windows_of(q, qd, qdd, tau + 0.05 * rng.normal(size=tau.shape))
-    h = make("hybrid", method="ols", friction="none", robot=robot, conv_channels=8, channels=8, max_epochs=1,
+    ws = windows_of(q, qd, qdd, tau + 0.05 * rng.normal(size=tau.shape), task="forecast_planned")
+    h = make("hybrid", method="ols", friction="none", robot=robot, conv_channels=8, channels=8, max_epochs=3,
              progress=False, n_threads=1).fit(ws)
     cls = make("rigid_body_ols", friction="none", robot=robot).fit(ws)
-    assert np.allclose(h.cls_next(ws), cls.predict(ws))
+    assert np.allclose(h.cls_target(ws), cls.predict(ws))
     # the network's target is the residual: its scale is the noise (0.05 Nm), not the torque (tens of Nm)
     assert np.all(h.y_scaler_.std < 0.2)
     err = np.abs(h.predict(ws) - ws.y).mean()
@@ -106,9 +124,9 @@ def test_hybrid_learns_the_physics_residual(robot, tmp_path) -> None:
     h.save(tmp_path / "h.pt")
     assert np.array_equal(load(tmp_path / "h.pt").predict(ws), h.predict(ws))
     inc = make("hybrid_inc", method="ols", friction="none", robot=robot, conv_channels=8, channels=8,
-               max_epochs=1, progress=False, n_threads=1).fit(ws)
+               max_epochs=3, progress=False, n_threads=1).fit(ws)
     z = inc.predict_standardised(ws)
-    base = ws.tau_last + inc.cls_next(ws) - inc.cls_last(ws)
+    base = ws.tau_last + inc.cls_rows(ws)[0] - inc.cls_rows(ws)[1]
     assert np.allclose(inc.predict(ws), inc.y_scaler_.inverse(z) + base)
 
 
@@ -132,7 +150,7 @@ def test_registry() -> None:
         p = make(name)
         assert p.name == name and not p.is_fitted
         if name.endswith("_inc"):
-            assert p.target == "increment" and TASKS_OF[name] == ("forecast",)
+            assert p.target == "increment" and TASKS_OF[name] == ("forecast", "forecast_planned")
     assert "persistence" not in names("inverse_dynamics") and "cnn_tcn" in names("inverse_dynamics")
     assert {"persistence", "rigid_body_ols", "rigid_body_lmi", "cubic_friction", "classical_persistence",
             "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid", "cnn_tcn_inc"} <= set(REGISTRY)

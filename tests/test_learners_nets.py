@@ -15,7 +15,8 @@ from learners.tcn import CNNTCNPredictor, JointwiseTCNNet, TCNNet, count_paramet
 
 torch.set_num_threads(1)
 N_J = 6
-TINY = {"max_epochs": 1, "progress": False, "n_threads": 1}
+TINY = {"max_epochs": 3, "lr": 1e-2, "progress": False, "n_threads": 1}  # enough to learn something
+BARE = {**TINY, "linear_skip": False}  # the bare architectures (the skip path has its own test)
 
 
 def windows(b: int = 96, w: int = 8, task: str = "forecast", seed: int = 0) -> WindowSet:
@@ -123,7 +124,7 @@ def test_pruned_forward_matches_plain(w: int, cfg: dict) -> None:
 @pytest.mark.parametrize("name", ["cnn_tcn", "tcn_inc", "cnn_tcn_opt"])
 def test_exported_runtimes_match_plain(name: str) -> None:
     ws = windows(64, 16)
-    p = make(name, channels=16, **TINY).fit(ws)
+    p = make(name, channels=16, **BARE).fit(ws)
     plain = p.module_.forward_plain if hasattr(p.module_, "forward_plain") else None
     xt = torch.from_numpy(((ws.x - p.x_scaler_.mean) / p.x_scaler_.std).astype(np.float32)
                           .transpose(0, 2, 1).copy())
@@ -145,7 +146,7 @@ def test_overfits_a_tiny_batch() -> None:
     ws = windows(48, 8)
     ws.y = rng.normal(size=ws.y.shape) * 5.0  # random targets: only memorising fits them
     p = make("cnn_tcn", conv_channels=32, channels=32, dropout=0.0, lr=3e-3, max_epochs=400, patience=400,
-             lr_schedule="none", progress=False, n_threads=1).fit(ws, val=ws)
+             lr_schedule="none", progress=False, n_threads=1, linear_skip=False).fit(ws, val=ws)
     first, last = p.history_[0]["train_loss"], p.history_[-1]["train_loss"]
     assert first > 0.5
     assert last < 0.02 * first
@@ -158,7 +159,7 @@ def _weights(p) -> list[torch.Tensor]:
 
 def test_same_seed_same_weights() -> None:
     ws = windows(128, 8)
-    kw = {"channels": 8, "max_epochs": 2, "progress": False, "n_threads": 1}
+    kw = {"channels": 8, "max_epochs": 2, "progress": False, "n_threads": 1, "linear_skip": False}
     a = _weights(make("tcn", seed=7, **kw).fit(ws))
     b = _weights(make("tcn", seed=7, **kw).fit(ws))
     c = _weights(make("tcn", seed=8, **kw).fit(ws))
@@ -171,7 +172,7 @@ def test_same_seed_same_weights() -> None:
                                        ("mc_lstm_inc", "forecast"), ("cnn_lstm", "forecast")])
 def test_save_load_round_trip(tmp_path, name: str, task: str) -> None:
     ws = windows(64, 6, task=task)
-    p = make(name, **TINY).fit(ws)
+    p = make(name, **BARE).fit(ws)
     p.save(tmp_path / "m.pt")
     q = load(tmp_path / "m.pt")
     assert type(q) is type(p) and q.name == name
@@ -183,17 +184,17 @@ def test_save_load_round_trip(tmp_path, name: str, task: str) -> None:
 
 def test_increment_target_adds_tau_last_back() -> None:
     ws = windows(64, 6)
-    p = make("tcn_inc", **TINY).fit(ws)
+    p = make("tcn_inc", **BARE).fit(ws)
     z = p.predict_standardised(ws)
     assert np.allclose(p.predict(ws), p.y_scaler_.inverse(z) + ws.tau_last)
     assert np.allclose(p.y_scaler_.mean, (ws.y - ws.tau_last)[: int(0.8 * len(ws))].mean(0), atol=1e-9)
     with pytest.raises(ValueError, match="increment"):
-        make("tcn_inc", **TINY).fit(windows(64, 6, task="inverse_dynamics"))
+        make("tcn_inc", **BARE).fit(windows(64, 6, task="inverse_dynamics"))
 
 
 def test_predict_rejects_wrong_input() -> None:
     ws = windows(64, 8)
-    p = make("cnn_tcn", channels=8, conv_channels=8, **TINY).fit(ws)
+    p = make("cnn_tcn", channels=8, conv_channels=8, **BARE).fit(ws)
     with pytest.raises(ValueError, match="not fitted"):
         make("cnn_tcn").predict(ws)
     bad_f = WindowSet(x=ws.x[:, :, :18], y=ws.y, k_next=ws.k_next, task="forecast", tau_last=ws.tau_last)
@@ -209,17 +210,34 @@ def test_predict_rejects_wrong_input() -> None:
         p.predict(flat)
     with pytest.raises(ValueError, match="WindowSet"):
         p.predict(ws.x)
-    inc = make("tcn_inc", channels=8, **TINY).fit(ws)
+    inc = make("tcn_inc", channels=8, **BARE).fit(ws)
     no_tau = WindowSet(x=ws.x, y=ws.y, k_next=ws.k_next, task="forecast")
     with pytest.raises(ValueError, match="tau_last"):
         inc.predict(no_tau)
 
 
 def test_early_stopping_and_budget() -> None:
+    from learners.convergence import TrainingFailed
+
     ws = windows(200, 6)
-    p = make("tcn", channels=8, lr=0.0, max_epochs=50, patience=3, progress=False, n_threads=1).fit(ws)
-    assert len(p.history_) == 4  # epoch 1 sets the best, 3 epochs without improvement stop it
-    q = make("tcn", channels=8, max_train_windows=50, **TINY).fit(ws)
+    with pytest.raises(TrainingFailed) as err:  # lr 0: nothing learnt, which is a failure, never a result
+        make("tcn", channels=8, lr=0.0, max_epochs=50, patience=3, progress=False, n_threads=1, linear_skip=False).fit(ws)
+    rep = err.value.report
+    assert err.value.reason == "no_improvement" and len(rep.history) == 3  # epoch 0 is best, 3 epochs without gain
+    p = make("tcn", channels=8, lr=3e-2, max_epochs=400, patience=3, min_rel_improvement=0.05, linear_skip=False,
+             progress=False,
+             n_threads=1).fit(ws)
+    assert p.training_["stop_reason"] == "early_stop" and p.training_["converged"]
+    assert len(p.history_) - 3 <= p.training_["best_epoch"] <= len(p.history_)  # best kept, margin decides the stop
+    assert p.history_[-1]["samples_seen"] == len(p.history_) * 160
+    b = make("tcn", channels=8, lr=3e-3, max_epochs=2, patience=3, progress=False, n_threads=1).fit(ws)
+    assert b.training_["stop_reason"] == "budget" and not b.training_["converged"]
+    with pytest.raises(TrainingFailed, match="zero_epochs"):
+        make("tcn", channels=8, max_epochs=0, progress=False, n_threads=1).fit(ws)
+    with pytest.raises(TrainingFailed, match="non_finite"):
+        make("tcn", channels=8, lr=1e6, max_epochs=50, patience=50, progress=False, n_threads=1).fit(
+            WindowSet(x=ws.x * 1e3, y=ws.y, k_next=ws.k_next, task="forecast", tau_last=ws.tau_last))
+    q = make("tcn", channels=8, max_train_windows=50, **BARE).fit(ws)
     assert q.history_[0]["epoch"] == 1
     assert np.all(np.isfinite(q.predict(ws)))
 
@@ -235,3 +253,52 @@ def test_bench_quick_runs_and_fast_paths_agree(capsys) -> None:
               "latency_us_eager_plain"):
         assert res[k] > 0
     assert max(res["max_dev_numpy"], res["max_dev_torchscript"], res["max_dev_eager_pruned"]) < 1e-5
+
+
+def _nonlinear(b: int, w: int, seed: int = 0) -> WindowSet:
+    """Forecast windows whose target has a linear part and a nonlinear one (the squared velocity)."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(b, w, 4 * N_J))
+    tau_last = x[:, -1, 3 * N_J:].copy()
+    y = 0.8 * tau_last + 0.3 * x[:, -1, :N_J] + 0.5 * x[:, -1, N_J:2 * N_J] ** 2 \
+        + 0.05 * rng.normal(size=(b, N_J))
+    return WindowSet(x=x, y=y, k_next=np.zeros((b, 3 * N_J)), task="forecast", tau_last=tau_last)
+
+
+@pytest.mark.parametrize("name", ["cnn_tcn", "cnn_tcn_opt"])
+def test_linear_skip_starts_at_arx_and_learns_the_rest(name: str) -> None:
+    """The skip path is initialised at the ridge solution: epoch 0 is ARX-like; training then beats ARX on a
+    target with a nonlinear part, and the NumPy export reproduces the skip network."""
+    train, val, test = _nonlinear(3000, 8, 0), _nonlinear(600, 8, 1), _nonlinear(600, 8, 2)
+    arx = make("arx").fit(train, val)
+    arx_mse = float(np.mean((arx.predict(test) - test.y) ** 2))
+    kw = {"channels": 16, "conv_channels": 16, "lr": 1e-2, "max_epochs": 25, "patience": 5, "dropout": 0.0,
+          "progress": False, "n_threads": 1}
+    p = make(name, **kw).fit(train, val)
+    assert p.training_["best_epoch"] > 0
+    if name == "cnn_tcn":  # epoch 0 = ridge on standardised targets + an untrained net (small): near ARX
+        assert p.training_["initial_val_loss"] < 1.2 * min(arx.val_scores_)
+    net_mse = float(np.mean((p.predict(test) - test.y) ** 2))
+    assert net_mse < 0.5 * arx_mse, (net_mse, arx_mse)
+    fast = export_numpy(p)
+    assert np.allclose(fast.predict(test.x[:20]), p.predict(WindowSet(
+        x=test.x[:20], y=test.y[:20], k_next=test.k_next[:20], task="forecast", tau_last=test.tau_last[:20])),
+        rtol=1e-4, atol=1e-4)
+
+
+def test_arx_recovers_a_linear_system_and_picks_alpha_on_validation() -> None:
+    """On data that is exactly linear in the window (plus small noise), ARX is the oracle."""
+    rng = np.random.default_rng(4)
+    b, w, f = 4000, 6, 4 * N_J
+    x = rng.normal(size=(b, w, f))
+    coef = rng.normal(size=(w * f, N_J)) * 0.2
+    y = x.reshape(b, -1) @ coef + 0.01 * rng.normal(size=(b, N_J))
+    ws = WindowSet(x=x, y=y, k_next=np.zeros((b, 3 * N_J)), task="forecast", tau_last=x[:, -1, 3 * N_J:].copy())
+    p = make("arx").fit(ws)
+    assert np.abs(p.predict(ws) - y).mean() < 0.02
+    assert p.alpha_ <= 1e-3 and len(p.val_scores_) == len(p.alphas)  # little noise: little regularisation
+    assert p.val_scores_[p.alphas.index(p.alpha_)] == min(p.val_scores_)
+    inc = make("arx_inc").fit(ws)
+    assert np.abs(inc.predict(ws) - y).mean() < 0.02
+    with pytest.raises(ValueError, match="increment"):
+        make("arx_inc").fit(windows(64, 6, task="inverse_dynamics"))

@@ -29,6 +29,7 @@ def test_metrics_match_references(quick_run):
 
 def test_every_predictor_scored_on_the_same_samples_and_persistence_present(quick_run):
     _, records = quick_run
+    assert all(r.get("status") != "failed" for r in records), [r.get("failure") for r in records]
     by_group: dict[tuple, set] = {}
     for r in records:
         key = (r["split"], r["task"], r["window"], r["noise_scale"])
@@ -39,9 +40,11 @@ def test_every_predictor_scored_on_the_same_samples_and_persistence_present(quic
     for r in records:
         by_split.setdefault((r["split"], r["task"], r["noise_scale"]), set()).add(r["metrics"]["all"]["n_samples"])
     assert all(len(v) == 1 for v in by_split.values()), by_split
-    forecast_groups = {(r["split"], r["noise_scale"]) for r in records if r["task"] == "forecast"}
-    with_persistence = {(r["split"], r["noise_scale"]) for r in records if r["predictor"] == "persistence"}
-    assert forecast_groups == with_persistence
+    for task in ("forecast", "forecast_planned"):
+        groups = {(r["split"], r["noise_scale"]) for r in records if r["task"] == task}
+        with_persistence = {(r["split"], r["noise_scale"]) for r in records
+                            if r["predictor"] == "persistence" and r["task"] == task}
+        assert groups == with_persistence
 
 
 def test_report_and_tables_written_and_labelled_simulated(quick_run):
@@ -61,17 +64,60 @@ def test_report_and_tables_written_and_labelled_simulated(quick_run):
 
 
 def test_resume_reuses_finished_units(quick_run):
-    """A second run over the same folder computes nothing new: every unit comes from its cached file."""
+    """A second run over the same folder computes nothing new: every unit comes from its checked record."""
     from benchmark import config
     from benchmark.experiment import Runner, enumerate_units
 
     out, records = quick_run
     cfg = config.load("quick")
     runner = Runner(cfg, out, resume=True, log=lambda *a: None)
-    from benchmark import workload
-
-    workload.prepare_dataset(runner)
+    runner._load_dataset()
     units = enumerate_units(cfg)
-    paths = [runner.unit_path(u, workload.data_for(runner, u).data_id) for u in units]
+    paths = [runner.unit_path(u) for u in units]
     assert all(p.exists() for p in paths)
     assert len(units) == len(records)
+
+
+def test_learned_rows_learn_something(quick_run):
+    """Quick profile networks are trained enough to mean something: forecast <= 2x persistence, inverse dynamics
+    <= 3x the LMI model (twin)."""
+    _, records = quick_run
+    s = regression.summarise([r for r in records if r["group"] == "main"])
+    for key, row in s.items():
+        split, task, pred = key.split("|")[:3]
+        if pred.split("_inc")[0] not in ("mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid"):
+            continue
+        if task.startswith("forecast"):
+            floor = s[key.replace(f"|{pred}|", "|persistence|")]["sum_mae"]
+            assert row["sum_mae"] <= 2.0 * floor, (key, row["sum_mae"], floor)
+        else:
+            floor = s[key.replace(f"|{pred}|", "|rigid_body_lmi|")]["sum_mae"]
+            assert row["sum_mae"] <= 3.0 * floor, (key, row["sum_mae"], floor)
+
+
+def test_broken_training_fails_the_regression_comparison(quick_run):
+    """Shuffled training targets (a broken pipeline that still runs) must move the metrics past the tolerance."""
+    import numpy as np
+
+    from benchmark import config
+    from benchmark.data.windows import WindowSet
+    from benchmark.experiment import Runner, enumerate_units
+    from benchmark.stages.units import run_unit
+    from benchmark.stages.windows import UnitData, data_for
+
+    out, records = quick_run
+    cfg = config.load("quick")
+    runner = Runner(cfg, out, resume=True, log=lambda *a: None)
+    runner._load_dataset()
+    unit = next(u for u in enumerate_units(cfg) if u.predictor == "cnn_tcn_inc" and u.group == "main")
+    d = data_for(runner, unit)
+    perm = np.random.default_rng(0).permutation(len(d.train))
+    tr = d.train
+    broken = WindowSet(x=tr.x, y=tr.y[perm], k_next=tr.k_next, task=tr.task, tau_last=tr.tau_last,
+                       clip_id=tr.clip_id, moving=tr.moving)
+    rec = run_unit(runner, unit, UnitData(train=broken, val=d.val, test=d.test, data_id=d.data_id))
+    key = regression.row_key(rec)
+    mutated = [r for r in records if regression.row_key(r) != key] + [rec]
+    ref = json.loads(regression.REFERENCE.read_text())["metrics"]
+    failures = regression.compare(ref, regression.summarise(mutated))
+    assert any(f.startswith(key) for f in failures), failures

@@ -11,21 +11,30 @@ One file = one clip. Columns (CSV with a header line, or Parquet), ``n`` = numbe
   only, torque is ``drive_gain * current`` (:func:`benchmark.data.preprocess.torque_from_current`);
 * any other column is kept in ``clip.extra`` under its own name (numeric columns only).
 
+Every column holds float numbers (integers and decimals are converted): boolean, date/time stamp, text and nested
+Parquet columns are refused -- time must be float seconds. A CSV may start with a UTF-8 byte-order mark (stripped).
+
 The robot is ``identification.robot.from_urdf(urdf, drive_gain=gains)``; its limits (URDF ``<limit>`` tags) are
 checked on every row. The real CURA6 release is read through this schema once converted to it.
 
 Bad input raises :class:`~benchmark.data.schema.BadInputError` naming file, row (1-based line of the file; the
-header is line 1 of a CSV) and field: malformed or truncated rows, wrong column counts, NaN/inf, non-monotonic or
-duplicated time, values past the robot's limits. ``repair=True`` drops those rows and reports each of them.
+header is line 1 of a CSV) and field: malformed or truncated rows, wrong column counts, unparsable values, NaN/inf,
+non-monotonic or duplicated time, values past the robot's limits. ``repair=True`` drops those rows and reports each
+of them. Whole-file problems no repair can fix raise it too, naming the file and the column: a directory or
+unreadable (corrupt, truncated, empty) Parquet file, a missing, duplicated or incomplete column group, joint columns
+beyond the robot's joint count (``q7`` for a 6-joint URDF), a column of the wrong type, a drive gain that is not a
+finite number > 0 [Nm/A].
 """
 
 from __future__ import annotations
 
 import os
 import re
-from collections.abc import Sequence
+from collections import Counter
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,10 +46,14 @@ from benchmark.data.schema import (
     RepairReport,
     check_bounds,
     check_continuity,
+    check_drive_gains,
     check_finite,
     check_time,
     raise_or_repair,
 )
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 #: tolerance on the limits: velocity/torque may exceed the nominal limit by this factor before a row is rejected
 LIMIT_FACTOR = 1.25
@@ -67,35 +80,113 @@ class Limits:
                    qd_max=np.asarray(robot.qd_max) * factor, current_max=tau / gain, tau_max=tau)
 
 
+#: every column-type refusal says this (time stamps in ms or dates would otherwise be read as seconds)
+FLOAT_COLUMNS_HINT = ("every column must hold float numbers: time must be float seconds [s] (not a date/time "
+                      "stamp), the other signals floats in their schema units (no booleans, no text)")
+
+
+def require_file(path: str | os.PathLike, what: str = "data file") -> Path:
+    """``path`` as a :class:`Path` if it is a regular file.
+
+    Raises :class:`FileNotFoundError` when nothing is there, :class:`BadInputError` when it is a directory or
+    another non-regular file (``what`` says what was expected, e.g. ``"URDF file"``).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise BadInputError(f"{path}: is a directory, expected a {what}")
+    if not path.exists():
+        raise FileNotFoundError(f"{what} not found: {path}")
+    if not path.is_file():
+        raise BadInputError(f"{path}: is not a regular file, expected a {what}")
+    return path
+
+
+def check_unique_names(file: str, names: Sequence[str], where: str = "the header (line 1)") -> None:
+    """:class:`BadInputError` naming every empty or duplicated column name and its 1-based column positions."""
+    empty = [k + 1 for k, s in enumerate(names) if not s]
+    if empty:
+        raise BadInputError(f"{file}: empty column name(s) in {where} at column(s) {empty}; every column needs a "
+                            "name (schema: t, q1..qn, qd1..qdn, i1..in and/or tau1..taun)")
+    counts = Counter(names)
+    dups = [s for s in counts if counts[s] > 1]
+    if dups:
+        where_cols = "; ".join(f"{s!r} at columns {[k + 1 for k, x in enumerate(names) if x == s]}" for s in dups)
+        raise BadInputError(f"{file}: duplicated column name(s) {dups} in {where}: {where_cols}; each column must "
+                            "appear once")
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _refuse_non_numeric_columns(file: str, names: Sequence[str], rows: np.ndarray, defects: Sequence[Defect],
+                                reason: str = "not a number") -> None:
+    """A column none of whose well-formed rows (>= 2) holds a number is the wrong type: no repair can fix it."""
+    short = {d.row for d in defects if d.field == "<row>"}
+    n_ok = int(np.sum(~np.isin(rows, np.asarray(sorted(short), dtype=np.int64))))
+    if n_ok < 2:
+        return
+    by_col: dict[str, list[Defect]] = {}
+    for d in defects:
+        if d.field != "<row>" and d.reason.startswith(reason):
+            by_col.setdefault(d.field, []).append(d)
+    for c, name in enumerate(names):
+        ds = by_col.get(name, [])
+        if len(ds) >= n_ok:
+            raise BadInputError(f"{file}: column {name!r} (column {c + 1}) holds no number in any of its {n_ok} "
+                                f"rows (row {ds[0].row}: {ds[0].value}); {FLOAT_COLUMNS_HINT}", ds)
+
+
 def read_csv_rows(path: str | os.PathLike, names: Sequence[str] | None = None, header: bool = True,
-                  n_cols: Sequence[int] | None = None) -> tuple[list[str], np.ndarray, np.ndarray, list[Defect]]:
+                  n_cols: Sequence[int] | None = None, column_names: Mapping[int, Sequence[str]] | None = None,
+                  ) -> tuple[list[str], np.ndarray, np.ndarray, list[Defect]]:
     """Parse a comma-separated numeric file row by row.
 
     Returns ``(names, data (R, C), row_numbers (R,), defects)``; rows with a wrong field count or an unparsable
     field are reported as defects and filled with NaN (so that repair can drop them). With ``header`` the first
-    line gives ``names``; else ``names`` must be given or the width is taken from ``n_cols`` (accepted widths).
-    Blank lines are skipped.
+    non-blank line gives ``names`` (empty or duplicated names are refused). Else ``names`` must be given, or the
+    width is the most common field count among the accepted widths ``n_cols`` (default: the keys of
+    ``column_names``, which maps each accepted width to its column names; without either, the most common count)
+    -- so a bad first line is one bad row like any other. Without ``column_names`` the columns are ``c0, c1, ...``.
+    A leading UTF-8 byte-order mark is stripped; blank lines are skipped. A column with no number in any
+    well-formed row is refused as a whole (wrong type: dates, booleans, text).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"data file not found: {path}")
+    path = require_file(path)
     file = str(path)
-    with open(path, encoding="utf-8", errors="replace") as fh:
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:
         lines = fh.read().splitlines()
+    nonblank = [k for k, line in enumerate(lines) if line.strip()]
     start = 0
     if header:
-        if not lines:
+        if not nonblank:
             raise BadInputError(f"{file}: empty file (no header line)")
-        names = [s.strip() for s in lines[0].split(",")]
-        start = 1
+        h = nonblank[0]
+        names = [s.strip() for s in lines[h].split(",")]
+        if all(_is_number(s) for s in names):
+            raise BadInputError(f"{file}: line {h + 1} is not a header (it holds only numbers: "
+                                f"{lines[h].strip()[:60]!r}); expected a header line naming the columns")
+        check_unique_names(file, names, where=f"the header (line {h + 1})")
+        start = h + 1
     if names is None:
-        if not lines:
+        if not nonblank:
             raise BadInputError(f"{file}: empty file")
-        width = len(lines[0].split(","))
-        if n_cols is not None and width not in n_cols:
-            raise BadInputError(f"{file}: row 1 has {width} fields; expected one of {sorted(n_cols)}",
-                                [Defect(file, 1, "<row>", str(width), f"expected {sorted(n_cols)} fields")])
-        names = [f"c{k}" for k in range(width)]
+        widths = [len(lines[k].split(",")) for k in nonblank]
+        accepted = sorted(n_cols if n_cols is not None else (column_names or {}))
+        counts = Counter(w for w in widths if not accepted or w in accepted)
+        if not counts:
+            raise BadInputError(f"{file}: row {nonblank[0] + 1} has {widths[0]} fields; expected one of "
+                                f"{accepted} (no row of the file has an accepted field count)",
+                                [Defect(file, nonblank[0] + 1, "<row>", str(widths[0]),
+                                        f"expected {accepted} fields")])
+        width = max(counts, key=lambda w: (counts[w], -widths.index(w)))
+        if column_names is not None and width in column_names:
+            names = list(column_names[width])
+        else:
+            names = [f"c{k}" for k in range(width)]
     names = list(names)
     C = len(names)
     rows, data, defects = [], [], []
@@ -110,15 +201,23 @@ def read_csv_rows(path: str | os.PathLike, names: Sequence[str] | None = None, h
             what = "truncated row" if len(parts) < C else "too many fields"
             defects.append(Defect(file, rowno, "<row>", f"{len(parts)} fields", f"{what}: expected {C} fields"))
         else:
+            row_defects = []
             for c, s in enumerate(parts):
                 try:
                     vals[c] = float(s)
                 except ValueError:
-                    defects.append(Defect(file, rowno, names[c], repr(s[:30]), "not a number"))
+                    why = "not a number" + (": time must be float seconds [s]" if names[c] == "t" else "")
+                    row_defects.append(Defect(file, rowno, names[c], repr(s[:30]), why))
+            if not header and ln == nonblank[0] and len(row_defects) == C:
+                row_defects = [Defect(file, rowno, "<row>", repr(line[:30]),
+                                      "not a number in any field (a header line? this format has no header)")]
+            defects += row_defects
         rows.append(rowno)
         data.append(vals)
     arr = np.array(data, dtype=float).reshape(len(data), C)
-    return names, arr, np.asarray(rows, dtype=np.int64), defects
+    row_numbers = np.asarray(rows, dtype=np.int64)
+    _refuse_non_numeric_columns(file, names, row_numbers, defects)
+    return names, arr, row_numbers, defects
 
 
 def validate_signals(file: str, rows: np.ndarray, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
@@ -163,7 +262,12 @@ def validate_signals(file: str, rows: np.ndarray, t: np.ndarray, q: np.ndarray, 
     return defects
 
 
+#: schema column names of joint signals: prefix + 1-based joint number
+_JOINT_COLUMN = re.compile(r"^(q|qd|i|tau)(\d+)$")
+
+
 def _cols(names: Sequence[str], prefix: str, n: int) -> list[int] | None:
+    """Indices of ``prefix1..prefixn`` in ``names``, or None if any is missing."""
     idx = []
     for j in range(n):
         key = f"{prefix}{j + 1}"
@@ -173,37 +277,137 @@ def _cols(names: Sequence[str], prefix: str, n: int) -> list[int] | None:
     return idx
 
 
+def _parquet_column(file: str, name: str, col: pa.ChunkedArray, n_rows: int) -> tuple[np.ndarray, list[Defect]]:
+    """One Parquet column as float64 (R,) and its per-row defects (null or unparsable values).
+
+    Integers, floats and decimals convert; text is parsed value by value like a CSV field; booleans, date/time
+    stamps, durations, binary and nested types are refused with :class:`BadInputError` naming the column.
+    """
+    import pyarrow as pa
+
+    typ = col.type
+    if pa.types.is_dictionary(typ):
+        col, typ = col.cast(typ.value_type), typ.value_type
+    rows = np.arange(1, n_rows + 1)
+    if pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_decimal(typ):
+        if not col.null_count:
+            return np.asarray(col.to_numpy(), dtype=float), []
+        vals = col.to_pylist()
+        out = np.array([np.nan if v is None else float(v) for v in vals], dtype=float)
+        return out, [Defect(file, int(rows[r]), name, "null", "missing value") for r, v in enumerate(vals) if v is None]
+    is_string_view = getattr(pa.types, "is_string_view", lambda _: False)  # pyarrow >= 16
+    if pa.types.is_string(typ) or pa.types.is_large_string(typ) or is_string_view(typ):
+        out = np.full(n_rows, np.nan)
+        defects = []
+        for r, v in enumerate(col.to_pylist()):
+            if v is None:
+                defects.append(Defect(file, int(rows[r]), name, "null", "missing value"))
+                continue
+            try:
+                out[r] = float(v)
+            except ValueError:
+                why = "not a number" + (": time must be float seconds [s]" if name == "t" else "")
+                defects.append(Defect(file, int(rows[r]), name, repr(v[:30]), f"{why} (text column {typ})"))
+        return out, defects
+    if pa.types.is_boolean(typ):
+        kind = "a boolean"
+    elif (pa.types.is_timestamp(typ) or pa.types.is_date(typ) or pa.types.is_time(typ)
+          or pa.types.is_duration(typ) or pa.types.is_interval(typ)):
+        kind = "a date/time stamp"
+    elif pa.types.is_null(typ):
+        kind = "an all-null"
+    else:
+        kind = "a non-numeric"
+    raise BadInputError(f"{file}: column {name!r} has type {typ} ({kind} column); {FLOAT_COLUMNS_HINT}")
+
+
+def read_parquet_columns(path: str | os.PathLike) -> tuple[list[str], np.ndarray, np.ndarray, list[Defect]]:
+    """Read a Parquet table: ``(names, data (R, C) float64, row_numbers 1..R, defects)`` like :func:`read_csv_rows`.
+
+    A file pyarrow cannot read (corrupt, truncated, empty, not Parquet) raises :class:`BadInputError` naming it,
+    as do a table without columns, duplicated column names and columns of a non-numeric type.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = require_file(path, "Parquet file")
+    file = str(path)
+    try:
+        table = pq.ParquetFile(path).read()
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise BadInputError(f"{file}: not a readable Parquet file (corrupt, truncated or empty?): {exc}") from exc
+    names = [str(c) for c in table.column_names]
+    if not names:
+        raise BadInputError(f"{file}: Parquet table has no columns; expected t, q1..qn, qd1..qdn, i1..in "
+                            "and/or tau1..taun")
+    check_unique_names(file, names, where="the Parquet schema")
+    R = table.num_rows
+    cols, defects = [], []
+    for c, name in enumerate(names):
+        arr, ds = _parquet_column(file, name, table.column(c), R)
+        cols.append(arr)
+        defects += ds
+    data = np.column_stack(cols) if R else np.zeros((0, len(names)))
+    rows = np.arange(1, R + 1, dtype=np.int64)
+    _refuse_non_numeric_columns(file, names, rows, defects)
+    return names, data, rows, defects
+
+
+def check_columns(file: str, names: Sequence[str], n: int, robot_name: str = "") -> None:
+    """Schema columns for an ``n``-joint robot: :class:`BadInputError` naming the offending columns.
+
+    Refused: joint columns numbered beyond ``n`` (or 0) -- the data is of another arm, or the URDF the wrong one;
+    a current or torque group present only in part; missing ``t``, ``q1..qn``, ``qd1..qdn`` or both of
+    ``i1..in`` / ``tau1..taun``.
+    """
+    robot = f"robot {robot_name!r}" if robot_name else "the robot"
+    schema = f"schema: t, q1..q{n}, qd1..qd{n}, i1..i{n} and/or tau1..tau{n}"
+    beyond = [s for s in names if (m := _JOINT_COLUMN.match(s)) and not 1 <= int(m.group(2)) <= n]
+    if beyond:
+        raise BadInputError(f"{file}: column(s) {beyond} name joint(s) beyond the {n} joints of {robot} (its URDF); "
+                            f"expected joints 1..{n} ({schema}) -- is this data from another arm, or the URDF the "
+                            "wrong one?")
+    present = set(names)
+    for prefix, what in (("i", "current"), ("tau", "torque")):
+        have = [f"{prefix}{j + 1}" for j in range(n) if f"{prefix}{j + 1}" in present]
+        if have and len(have) < n:
+            lack = [f"{prefix}{j + 1}" for j in range(n) if f"{prefix}{j + 1}" not in present]
+            raise BadInputError(f"{file}: {what} columns incomplete: {have} present, {lack} missing for the {n} "
+                                f"joints of {robot} ({schema})")
+    missing = [k for k, ok in (("t", "t" in present), ("q", _cols(names, "q", n) is not None),
+                               ("qd", _cols(names, "qd", n) is not None)) if not ok]
+    if _cols(names, "i", n) is None and _cols(names, "tau", n) is None:
+        missing.append(f"i1..i{n} or tau1..tau{n}")
+    if missing:
+        raise BadInputError(f"{file}: missing column(s) {missing} for a {n}-joint robot; columns are {list(names)} "
+                            f"({schema})")
+
+
+def too_few_rows(file: str, n_rows: int, report: RepairReport) -> BadInputError:
+    """The error for a file with fewer than 2 usable rows (after ``repair`` dropped ``report.dropped_rows``)."""
+    first = f"; first defect: {report.defects[0]}" if report.defects else ""
+    return BadInputError(f"{file}: fewer than 2 usable rows ({n_rows} data row(s), {len(report.dropped_rows)} "
+                         f"dropped as bad){first}", report.defects)
+
+
 def load_table(path: str | os.PathLike, robot, repair: bool = False, meta: ClipMeta | None = None
                ) -> tuple[Clip, RepairReport]:
-    """Load one clip in the generic schema (CSV with header, or ``.parquet``) for ``robot`` (a ``RobotModel``)."""
+    """Load one clip in the generic schema (CSV with header, or ``.parquet``) for ``robot`` (a ``RobotModel``).
+
+    The robot's drive gains [Nm/A] must be finite and > 0 (:func:`~benchmark.data.schema.check_drive_gains`).
+    """
     path = Path(path)
     file = str(path)
     n = robot.n
+    gain = check_drive_gains(robot.drive_gain, n, file)
     if path.suffix.lower() in (".parquet", ".pq"):
-        import pyarrow.parquet as pq
-
-        if not path.is_file():
-            raise FileNotFoundError(f"data file not found: {path}")
-        table = pq.read_table(path)
-        names = list(table.column_names)
-        try:
-            data = np.column_stack([np.asarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float)
-                                    for c in names])
-        except (ValueError, TypeError) as exc:
-            raise BadInputError(f"{file}: non-numeric column ({exc})") from exc
-        rows = np.arange(1, data.shape[0] + 1, dtype=np.int64)
-        pre: list[Defect] = []
+        names, data, rows, pre = read_parquet_columns(path)
     else:
         names, data, rows, pre = read_csv_rows(path, header=True)
-    required = {"t": ["t"] if "t" in names else None, "q": _cols(names, "q", n), "qd": _cols(names, "qd", n)}
-    missing = [k for k, v in required.items() if v is None]
+    check_columns(file, names, n, getattr(robot, "name", ""))
+    required = {"t": [names.index("t")], "q": _cols(names, "q", n), "qd": _cols(names, "qd", n)}
     cur_idx, tau_idx = _cols(names, "i", n), _cols(names, "tau", n)
-    if cur_idx is None and tau_idx is None:
-        missing.append(f"i1..i{n} or tau1..tau{n}")
-    if missing:
-        raise BadInputError(f"{file}: missing column(s) {missing} for a {n}-joint robot; columns are {names} "
-                            f"(schema: t, q1..q{n}, qd1..qd{n}, i1..i{n} and/or tau1..tau{n})")
-    ti = names.index("t")
+    ti = required["t"][0]
     t = data[:, ti]
     q = data[:, required["q"]]
     qd = data[:, required["qd"]]
@@ -215,9 +419,9 @@ def load_table(path: str | os.PathLike, robot, repair: bool = False, meta: ClipM
     defects = validate_signals(file, rows, t, q, qd, limits, current=cur, tau=tau, extra=extra_cols, pre=pre)
     keep, report = raise_or_repair(defects, len(rows), rows, file, repair)
     if keep.sum() < 2:
-        raise BadInputError(f"{file}: fewer than 2 usable rows")
+        raise too_few_rows(file, len(rows), report)
     if cur is not None and tau is None:
-        tau = cur * np.asarray(robot.drive_gain, float)
+        tau = cur * gain
     meta = meta or ClipMeta(robot=robot.name, name=path.stem, source=file)
     meta.extra.setdefault("dropped_rows", report.dropped_rows)
     clip = Clip(t=t[keep].copy(), q=q[keep].copy(), qd=qd[keep].copy(), meta=meta,
@@ -228,9 +432,11 @@ def load_table(path: str | os.PathLike, robot, repair: bool = False, meta: ClipM
 
 def load_generic(data_path: str | os.PathLike, urdf: str | os.PathLike, gains: Sequence[float] | None = None,
                  repair: bool = False, payload_kg: float | None = None, role: str = "train") -> Clip:
-    """One clip in the generic schema for the arm of ``urdf`` with drive ``gains`` [Nm/A] (default 1)."""
+    """One clip in the generic schema for the arm of ``urdf`` with drive ``gains`` [Nm/A] (default 1; each finite
+    and > 0)."""
     from identification.robot import from_urdf
 
+    require_file(urdf, "URDF file")
     robot = from_urdf(urdf, drive_gain=gains)
     meta = ClipMeta(robot=robot.name, name=re.sub(r"\W+", "_", Path(data_path).stem), payload_kg=payload_kg,
                     role=role, source=str(data_path))

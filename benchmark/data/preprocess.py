@@ -32,7 +32,7 @@ from benchmark.data.schema import Clip
 FILTERS = ("causal", "zero_phase")
 DEFAULT_CUTOFF_HZ = 2.0
 FILTER_ORDER = 2
-DEFAULT_FILTER = {"forecast": "causal", "inverse_dynamics": "zero_phase"}
+DEFAULT_FILTER = {"forecast": "causal", "forecast_planned": "causal", "inverse_dynamics": "zero_phase"}
 UNIFORM_RTOL = 1e-3  # time steps within this relative spread count as uniform
 
 

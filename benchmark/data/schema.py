@@ -197,6 +197,27 @@ def check_continuity(t: np.ndarray, q: np.ndarray, rows: np.ndarray, file: str, 
     return out
 
 
+def check_drive_gains(gains: Sequence[float] | np.ndarray, n: int, file: str) -> np.ndarray:
+    """The ``n`` drive gains [Nm/A] as float64, or :class:`BadInputError` naming ``file`` and each bad joint.
+
+    A gain converts motor current [A] to joint torque [Nm]; it must be a finite number > 0 for every joint (a zero
+    gain would silently turn every torque into 0 Nm, a negative one flip its sign).
+    """
+    try:
+        g = np.asarray(gains, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise BadInputError(f"{file}: drive gains {gains!r} are not numbers ({exc}); expected {n} finite gains "
+                            "> 0 [Nm/A]") from exc
+    if g.shape != (n,):
+        raise BadInputError(f"{file}: {g.size} drive gain(s) of shape {g.shape} given, expected {n} (one per "
+                            "joint, finite and > 0 [Nm/A])")
+    bad = [f"joint {j + 1} = {_fmt(x)}" for j, x in enumerate(g) if not (np.isfinite(x) and x > 0)]
+    if bad:
+        raise BadInputError(f"{file}: drive gain(s) {', '.join(bad)} [Nm/A]: every gain must be a finite number > 0 "
+                            "(torque = gain x current)")
+    return g
+
+
 def raise_or_repair(defects: Sequence[Defect], n_rows: int, row_numbers: np.ndarray, file: str, repair: bool,
                     ) -> tuple[np.ndarray, RepairReport]:
     """With defects and ``repair`` False: raise :class:`BadInputError`. Else return the keep-mask and the report."""

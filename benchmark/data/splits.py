@@ -27,11 +27,30 @@ import numpy as np
 
 from benchmark.data.schema import Clip
 
-#: name -> (max speed %, min payload kg, max payload kg, paper table)
-SETS: dict[str, tuple[float, float, float, str]] = {
-    "low_speed_multi_load": (20.0, 0.0, 4.0, "III"),
-    "multi_speed_low_load": (70.0, 0.0, 0.8, "IV"),
-    "multi_speed_high_load": (70.0, 3.6, 4.1, "V"),
+@dataclass(frozen=True)
+class PaperSet:
+    """One of the paper's three sets: its rule, its table, and the maxima its table implies (the one place)."""
+
+    max_speed_pct: float
+    min_payload_kg: float
+    max_payload_kg: float
+    table: str  # the paper's table number
+    title: str
+    #: the paper's implied maximum operating torque per joint (MAE / error%, CURA6) [Nm]
+    paper_maxima_nm: tuple[float, ...]
+
+    def __iter__(self):  # (max speed, min payload, max payload, table), as the tuples this replaced
+        return iter((self.max_speed_pct, self.min_payload_kg, self.max_payload_kg, self.table))
+
+
+#: name -> the set's rule and facts
+SETS: dict[str, PaperSet] = {
+    "low_speed_multi_load": PaperSet(20.0, 0.0, 4.0, "III", "Low-speed, multi-load",
+                                     (81.0, 98.0, 106.0, 11.5, 8.0, 6.3)),
+    "multi_speed_low_load": PaperSet(70.0, 0.0, 0.8, "IV", "Multi-speed, low-load",
+                                     (108.0, 121.0, 103.0, 10.5, 7.8, 7.2)),
+    "multi_speed_high_load": PaperSet(70.0, 3.6, 4.1, "V", "Multi-speed, high-load",
+                                      (117.0, 114.0, 127.0, 18.0, 12.1, 7.2)),
 }
 VAL_MODES = ("clip", "block")
 TOL = 1e-9

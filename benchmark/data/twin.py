@@ -67,6 +67,7 @@ import numpy as np
 import pinocchio as pin
 
 from benchmark.data.schema import Clip, ClipMeta
+from benchmark.data.splits import SETS
 from identification.robot import CURA6_GEAR_RATIO, Payload, RobotModel, cura6
 
 GENERATOR = "torquebench.cura6_twin"
@@ -79,11 +80,7 @@ UR10E_REST_NOISE_A = UR10E_REST_NOISE_NM / UR10E_GAINS
 NOISE_STD_NM = UR10E_REST_NOISE_A * (np.array([0.19, 0.19, 0.19, 0.11, 0.11, 0.11]) * CURA6_GEAR_RATIO)
 
 #: the paper's implied maximum operating torque per set (MAE / error%, Tables III, IV, V) [Nm]
-PAPER_MAXIMA = {
-    "low_speed_multi_load": np.array([81.0, 98.0, 106.0, 11.5, 8.0, 6.3]),
-    "multi_speed_low_load": np.array([108.0, 121.0, 103.0, 10.5, 7.8, 7.2]),
-    "multi_speed_high_load": np.array([117.0, 114.0, 127.0, 18.0, 12.1, 7.2]),
-}
+PAPER_MAXIMA = {name: np.array(s.paper_maxima_nm) for name, s in SETS.items()}
 
 GROUP_PATTERN = "ABCABCABCABCABCO"
 #: group -> (speed % range, payload kg range)

@@ -9,7 +9,10 @@ The vendor model's torque ``tau_des`` [Nm] is ``clip.extra['tau_des']`` (31-colu
 ``clip.extra['i_des']`` [A].
 
 Corrupted rows (real ones exist in ``ur-19_09_27-11_32_02.csv`` and ``ur-20_02_19_15harm50secLoad.csv``) raise
-:class:`BadInputError` naming file, row and field; ``repair=True`` drops them and reports every dropped row.
+:class:`BadInputError` naming file, row and field -- the field by its schema name (``i2``, ``tau_des4``), never a raw
+column index; ``repair=True`` drops them and reports every dropped row. The width (19 or 31) is the most common field
+count of the file, so a bad first line is one bad row like any other. A leading UTF-8 byte-order mark is stripped; a
+directory, a column with no number at all, or a drive gain that is not a finite number > 0 [Nm/A] is refused.
 These files are never copied into the repository.
 """
 
@@ -23,8 +26,17 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.data.generic import Limits, read_csv_rows, validate_signals
-from benchmark.data.schema import BadInputError, Clip, ClipMeta, RepairReport, raise_or_repair
+from benchmark.data.generic import Limits, read_csv_rows, too_few_rows, validate_signals
+from benchmark.data.schema import (
+    BadInputError,
+    Clip,
+    ClipMeta,
+    RepairReport,
+    check_bounds,
+    check_drive_gains,
+    check_finite,
+    raise_or_repair,
+)
 
 #: the source's drive gains ``drvGains`` [Nm/A] (UR10E_parameters.txt); joint 1's 10.0 sits on a bound of its fit
 UR10E_DRIVE_GAINS = np.array([10.0, 10.6956, 8.4566, 9.0029, 9.4800, 10.1232])
@@ -43,6 +55,8 @@ UR10E_TAU_MAX = np.array([330.0, 330.0, 150.0, 54.0, 54.0, 54.0])
 N = 6
 COLUMNS_19 = ["t"] + [f"{p}{j}" for p in ("q", "qd", "i") for j in range(1, N + 1)]
 COLUMNS_31 = COLUMNS_19 + [f"{p}{j}" for p in ("i_des", "tau_des") for j in range(1, N + 1)]
+#: column names of each accepted file width
+COLUMNS_BY_WIDTH = {19: COLUMNS_19, 31: COLUMNS_31}
 
 #: payload [kg] per file-name pattern (PROVENANCE.md); unknown -> None, no pattern -> 0 (no payload)
 PAYLOADS: tuple[tuple[str, float | None], ...] = (
@@ -83,9 +97,9 @@ def load_ur10e_csv_report(path: str | os.PathLike, repair: bool = False,
     """Like :func:`load_ur10e_csv`, also returning the :class:`RepairReport` (empty when nothing was dropped)."""
     path = Path(path)
     file = str(path)
-    _, data, rows, pre = read_csv_rows(path, header=False, n_cols=(19, 31))
+    g = check_drive_gains(UR10E_DRIVE_GAINS if gains is None else gains, N, file)
+    names, data, rows, pre = read_csv_rows(path, header=False, column_names=COLUMNS_BY_WIDTH)
     C = data.shape[1]
-    names = COLUMNS_31 if C == 31 else COLUMNS_19
     t = data[:, 0]
     q, qd, cur = data[:, 1:7], data[:, 7:13], data[:, 13:19]
     extra = {}
@@ -94,8 +108,6 @@ def load_ur10e_csv_report(path: str | os.PathLike, repair: bool = False,
     lim = ur10e_limits()
     defects = validate_signals(file, rows, t, q, qd, lim, current=cur, pre=pre)
     if C == 31:
-        from benchmark.data.schema import check_bounds, check_finite
-
         ok = ~np.isin(rows, np.asarray(sorted({d.row for d in pre}), dtype=np.int64))
         defects += check_finite(data[ok, 19:31], names[19:31], rows[ok], file)
         defects += check_bounds(data[ok, 19:25], names[19:25], rows[ok], file, -lim.current_max, lim.current_max,
@@ -104,8 +116,7 @@ def load_ur10e_csv_report(path: str | os.PathLike, repair: bool = False,
                                 "torque limit")
     keep, report = raise_or_repair(defects, len(rows), rows, file, repair)
     if keep.sum() < 2:
-        raise BadInputError(f"{file}: fewer than 2 usable rows")
-    g = UR10E_DRIVE_GAINS if gains is None else np.asarray(gains, float)
+        raise too_few_rows(file, len(rows), report)
     t_k = t[keep]
     meta = ClipMeta(robot="ur10e", name=path.stem, payload_kg=payload_of(path.name), speed_pct=None,
                     role="test" if path.parent.name == "validation_data" else "train",
@@ -123,7 +134,7 @@ def load_ur10e_csv(path: str | os.PathLike, repair: bool = False, gains: Sequenc
     ``tau`` [Nm] = ``gains`` x current, default :data:`UR10E_DRIVE_GAINS`; ``extra['tau_des']`` [Nm] and
     ``extra['i_des']`` [A] for 31-column files. Raises :class:`BadInputError` (file, row, field) on corrupted,
     truncated, non-finite, out-of-limit or out-of-order rows unless ``repair`` (then they are dropped and listed in
-    ``clip.meta.extra['dropped_rows']``).
+    ``clip.meta.extra['dropped_rows']``), and on a directory or ``gains`` that are not 6 finite numbers > 0.
     """
     return load_ur10e_csv_report(path, repair=repair, gains=gains)[0]
 
@@ -131,6 +142,9 @@ def load_ur10e_csv(path: str | os.PathLike, repair: bool = False, gains: Sequenc
 def list_files(root: str | os.PathLike | None = None) -> list[Path]:
     """All CSV files of the set, sorted, by folder."""
     root = Path(root) if root else default_root()
+    if root.exists() and not root.is_dir():
+        raise BadInputError(f"{root}: is a file, expected the UR10e data folder (holding identification_data/, "
+                            "validation_data/, ...)")
     if not root.is_dir():
         raise FileNotFoundError(f"UR10e data folder not found: {root} (see README: obtain it from "
                                 "github.com/shamilmamedov/dynamic_calibration, folder dataset_ur10e/)")

@@ -1,0 +1,149 @@
+"""Caches that cannot lie: checked records, code versions derived from the source, one run per output folder.
+
+* **Checked records** (:func:`save_checked` / :func:`load_checked`): a cached result is stored with the key that
+  determined it and a SHA-256 checksum of its content. On reading, a file that is empty, truncated, not JSON, holds
+  another key (a foreign record), or fails its checksum (an edited metric) is named in the log, deleted, and
+  recomputed by the caller.
+* **Code version** (:func:`code_version`): a hash of the source files of the packages/modules a piece of work runs,
+  so that a code change never reuses a result computed by other code. No hand-bumped version number.
+* **Run lock** (:class:`RunLock`): one run per output folder; a second run into the same folder stops at once with
+  a clear message (a lock left by a dead process on this host is taken over, and said so).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import socket
+from functools import lru_cache
+from pathlib import Path
+
+from benchmark.store import REPO_ROOT, atomic_write_text
+
+FORMAT = "torquebench-record-v1"
+
+
+def _canonical(obj) -> str:
+    from benchmark.store import _json_default
+
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
+
+
+def checksum(obj) -> str:
+    return hashlib.sha256(_canonical(obj).encode("utf-8")).hexdigest()
+
+
+def save_checked(path: Path, key: dict, record: dict) -> None:
+    """Write ``record`` with its ``key`` and checksum, atomically."""
+    rec = json.loads(_canonical(record))  # the exact JSON that will be read back, so the checksum matches it
+    blob = {"format": FORMAT, "key": json.loads(_canonical(key)), "checksum": checksum(rec), "record": rec}
+    atomic_write_text(Path(path), json.dumps(blob, indent=1, sort_keys=True) + "\n")
+
+
+def load_checked(path: Path, key: dict, log=print) -> dict | None:
+    """The cached record at ``path`` if it is whole, belongs to ``key`` and passes its checksum; else None (the bad
+    file is named in the log and removed)."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    why = None
+    try:
+        blob = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        blob, why = None, f"unreadable ({exc.__class__.__name__}: {exc})"
+    if why is None:
+        if not isinstance(blob, dict) or blob.get("format") != FORMAT or "record" not in blob:
+            why = "not a torquebench record (empty, truncated or of an old format)"
+        elif blob.get("key") != json.loads(_canonical(key)):
+            why = "belongs to another unit (its stored key differs)"
+        elif blob.get("checksum") != checksum(blob["record"]):
+            why = "fails its checksum (edited or corrupted)"
+    if why is not None:
+        log(f"cache: discarding {path} -- {why}; recomputing")
+        try:
+            path.unlink()
+        except OSError:
+            pass
+        return None
+    return blob["record"]
+
+
+#: what a unit of the benchmark runs: its code version covers all of these
+UNIT_SOURCES = ("learners", "identification", "benchmark/data", "benchmark/datasets", "benchmark/metrics.py",
+                "benchmark/stages/windows.py", "benchmark/stages/units.py")
+
+
+@lru_cache(maxsize=None)
+def code_version(sources: tuple[str, ...] = UNIT_SOURCES) -> str:
+    """SHA-256 (16 hex) over the ``.py`` (and ``.c``) files under ``sources`` (paths relative to the repository)."""
+    h = hashlib.sha256()
+    for src in sources:
+        p = REPO_ROOT / src
+        files = sorted(p.rglob("*")) if p.is_dir() else [p]
+        for f in files:
+            if f.is_file() and f.suffix in (".py", ".c") and "__pycache__" not in f.parts:
+                h.update(str(f.relative_to(REPO_ROOT)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+class RunLocked(RuntimeError):
+    """Another run holds the output folder."""
+
+
+class RunLock:
+    """``with RunLock(out):`` -- an exclusive lock file ``out/.run.lock`` holding the owner's host and pid."""
+
+    def __init__(self, out: Path, log=print) -> None:
+        self.path = Path(out) / ".run.lock"
+        self.log = log
+        self.held = False
+
+    def _owner_alive(self) -> tuple[bool, str]:
+        try:
+            info = json.loads(self.path.read_text())
+        except (OSError, json.JSONDecodeError):
+            return False, "unreadable lock"
+        if info.get("host") != socket.gethostname():
+            return True, f"pid {info.get('pid')} on host {info.get('host')}"
+        try:
+            os.kill(int(info["pid"]), 0)
+        except (ProcessLookupError, ValueError, KeyError, TypeError):
+            return False, f"pid {info.get('pid')} (no longer running)"
+        except PermissionError:
+            pass
+        return True, f"pid {info['pid']} on this host"
+
+    def acquire(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        body = json.dumps({"host": socket.gethostname(), "pid": os.getpid()})
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                alive, who = self._owner_alive()
+                if alive:
+                    raise RunLocked(f"output folder {self.path.parent} is in use by another run ({who}); wait for "
+                                    f"it, or choose another --out (remove {self.path} only if that run is gone)"
+                                    ) from None
+                self.log(f"taking over the stale lock {self.path} of {who}")
+                self.path.unlink(missing_ok=True)
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(body)
+            self.held = True
+            return
+        raise RunLocked(f"could not lock {self.path}")
+
+    def release(self) -> None:
+        if self.held:
+            self.path.unlink(missing_ok=True)
+            self.held = False
+
+    def __enter__(self) -> RunLock:
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()

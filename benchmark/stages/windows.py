@@ -1,0 +1,79 @@
+"""The windows of a unit.
+
+Window alignment: for every clip the evaluated targets are the samples ``W_max .. T-1`` (``W_max`` = longest window of
+the run), whatever the window length of the unit, so all predictors and all window lengths are scored on the same
+samples. Inverse-dynamics windows end at the target instant; forecast windows end one sample before it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from benchmark.data.windows import WindowSet, is_forecast, make_windows
+
+
+def trimmed_windows(clips, window: int, task: str, filt: str, w_max: int, cutoff_hz: float) -> WindowSet:
+    """Windows of ``clips`` whose targets are samples ``w_max..T-1`` of each clip, concatenated."""
+    sets = make_windows(clips, window, task, filter=filt, concat=False, cutoff_hz=cutoff_hz)
+    drop = w_max - window + (0 if is_forecast(task) else 1)
+    parts = []
+    for k, w in enumerate(sets):
+        sl = slice(drop, None)
+        parts.append(WindowSet(x=w.x[sl], y=w.y[sl], k_next=w.k_next[sl], task=task,
+                               tau_last=None if w.tau_last is None else w.tau_last[sl],
+                               clip_id=np.full(len(w.y[sl]), k, dtype=np.int32), moving=w.moving[sl]))
+    x = np.concatenate([p.x for p in parts])
+    x.flags.writeable = False
+
+    def cat(name):
+        return None if getattr(parts[0], name) is None else np.concatenate([getattr(p, name) for p in parts])
+
+    return WindowSet(x=x, y=cat("y"), k_next=cat("k_next"), task=task, tau_last=cat("tau_last"),
+                     clip_id=cat("clip_id"), moving=cat("moving"))
+
+
+def every_kth(ws: WindowSet, limit: int | None) -> WindowSet:
+    """At most ``limit`` windows, evenly strided (validation is only for early stopping: a subset suffices)."""
+    if limit is None or len(ws) <= limit:
+        return ws
+    k = -(-len(ws) // int(limit))
+    return WindowSet(x=ws.x[::k], y=ws.y[::k], k_next=ws.k_next[::k], task=ws.task,
+                     tau_last=None if ws.tau_last is None else ws.tau_last[::k],
+                     clip_id=ws.clip_id[::k], moving=ws.moving[::k])
+
+
+@dataclass
+class UnitData:
+    train: WindowSet
+    val: WindowSet
+    test: WindowSet
+    data_id: str
+
+
+def max_window(cfg: dict) -> int:
+    """The longest window of the run: it decides the evaluated samples of every unit."""
+    ws = cfg["window_sweep"]
+    return max([cfg["window"]] + (list(ws["windows"]) if ws["enabled"] else []))
+
+
+def data_for(runner, unit) -> UnitData:
+    """Windows for a unit (the last one is kept in memory: units are enumerated data-major)."""
+    key = (unit.noise_scale, unit.split, unit.task, unit.window, unit.filter)
+    cache = getattr(runner, "_windows", None)
+    if cache is not None and cache[0] == key:
+        return cache[1]
+    runner._windows = None
+    split = runner.splits[unit.noise_scale][unit.split]
+    w_max = max_window(runner.cfg)
+    cut = runner.dataset.cutoff_hz(runner.cfg)
+    val = trimmed_windows(split.val, unit.window, unit.task, unit.filter, w_max, cut)
+    data = UnitData(
+        train=trimmed_windows(split.train, unit.window, unit.task, unit.filter, w_max, cut),
+        val=every_kth(val, runner.cfg["training"]["max_val_windows"]),
+        test=trimmed_windows(split.test, unit.window, unit.task, unit.filter, w_max, cut),
+        data_id=runner.data_ids[unit.noise_scale],
+    )
+    runner._windows = (key, data)
+    return data

@@ -1,0 +1,244 @@
+"""URDF in and out: friction prior, transmissions, names, locked joints, sub-chains, removed bodies, the Panda."""
+
+from __future__ import annotations
+
+import importlib.metadata
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from identification.excitation import random_feasible_trajectory
+from identification.identify import identify
+from identification.robot import Payload, cura6, from_urdf
+
+INERTIAL = ('<inertial><origin xyz="{c}"/><mass value="{m}"/>'
+            '<inertia ixx="{i}" iyy="{i}" izz="{i}" ixy="0" ixz="0" iyz="0"/></inertial>')
+
+
+def link(name: str, m: float = 1.0, c: str = "0 0 0.1", i: float = 0.01, box: str | None = None) -> str:
+    geom = f'<collision><geometry><box size="{box}"/></geometry></collision>' if box else ""
+    return f'<link name="{name}">{geom}{INERTIAL.format(c=c, m=m, i=i)}</link>'
+
+
+def joint(name: str, parent: str, child: str, kind: str = "revolute", xyz: str = "0 0 0.3", axis: str = "0 1 0",
+          extra: str = "") -> str:
+    limit = '<limit effort="50" velocity="2"/>' if kind == "continuous" else \
+        '<limit lower="-2" upper="2" effort="50" velocity="2"/>'
+    if kind == "prismatic":
+        limit = '<limit lower="0.01" upper="0.04" effort="20" velocity="0.2"/>'
+    body = "" if kind == "fixed" else f'<axis xyz="{axis}"/>{limit}'
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz}" rpy="0.1 0 0.2"/>{body}{extra}</joint>')
+
+
+def transmission(jname: str, ratio: float, rotor: float) -> str:
+    return (f'<transmission name="t_{jname}"><type>transmission_interface/SimpleTransmission</type>'
+            f'<joint name="{jname}"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>'
+            f'<actuator name="m_{jname}"><mechanicalReduction>{ratio}</mechanicalReduction>'
+            f'<drake:rotor_inertia value="{rotor}"/><drake:gear_ratio value="{ratio}"/></actuator></transmission>')
+
+
+def arm_urdf() -> str:
+    """A torso joint, a 3-joint arm (one continuous), a fixed flange and tool, a prismatic gripper finger."""
+    parts = [link("world", 0.0), link("torso", 5.0), link("base", 2.0),
+             link("upper", 3.0, "0.1 0 0.1", box="0.3 0.1 0.4"),
+             link("fore", 2.0, "0.1 0 0.1"), link("wrist", 1.0, box="0.1 0.1 0.1"), link("flange", 0.2, "0 0 0.01"),
+             link("tool", 1.0, "0 0.02 0.05", box="0.05 0.05 0.12"), link("finger", 0.1, "0 0 0.02")]
+    dyn = '<dynamics damping="{d}" friction="{f}"/>'
+    parts += [joint("torso_joint", "world", "torso", axis="0 0 1"), joint("base_fixed", "torso", "base", "fixed"),
+              joint("j1", "base", "upper", axis="0 0 1", extra=dyn.format(d=0.5, f=1.5)),
+              joint("j2", "upper", "fore", "continuous", extra=dyn.format(d=0.4, f=1.2)),
+              joint("j3", "fore", "wrist", axis="1 0 0", extra=dyn.format(d=0.1, f=0.3)),
+              joint("flange_joint", "wrist", "flange", "fixed", xyz="0 0 0.05"),
+              joint("tool_joint", "flange", "tool", "fixed", xyz="0 0 0.01"),
+              joint("finger_joint", "tool", "finger", "prismatic", xyz="0 0 0.1", axis="0 1 0",
+                    extra='<dynamics damping="3"/>')]
+    parts += [transmission("j1", 100.0, 2e-5), transmission("j2", 80.0, 1e-5)]
+    return '<?xml version="1.0"?>\n<robot name="arm" xmlns:drake="http://drake.mit.edu">' + "".join(parts) + "</robot>"
+
+
+@pytest.fixture
+def arm_path(tmp_path) -> Path:
+    path = tmp_path / "arm.urdf"
+    path.write_text(arm_urdf())
+    return path
+
+
+def states(n: int, rng, k: int = 30) -> tuple[np.ndarray, ...]:
+    return tuple(rng.uniform(-1.5, 1.5, (k, n)) for _ in range(3))
+
+
+def test_tags_read_friction_transmission_names_and_locks(arm_path):
+    robot = from_urdf(arm_path, base_link="base")
+    assert robot.joint_names == ["j1", "j2", "j3"]
+    assert robot.link_names == ("world", "upper", "fore", "wrist")
+    assert np.allclose(robot.viscous, [0.5, 0.4, 0.1]) and np.allclose(robot.coulomb, [1.5, 1.2, 0.3])
+    assert np.allclose(robot.friction_prior, np.column_stack([[0.5, 0.4, 0.1], [1.5, 1.2, 0.3]]))
+    assert np.allclose(robot.reduction[:2], [100.0, 80.0]) and np.isnan(robot.reduction[2])
+    assert np.allclose(robot.rotor_inertia, [2e-5 * 100**2, 1e-5 * 80**2, 0.0])  # reflected, as Drake does
+    locked = dict(robot.locked_joints)
+    assert locked == {"torso_joint": 0.0, "finger_joint": 0.01}  # 0 clipped into the finger's [0.01, 0.04]
+    assert robot.q_min[1] == -np.inf and robot.q_max[1] == np.inf  # continuous: revolute without limits
+    assert {c for _, _, c in robot.fixed_links} == {"torso", "base", "flange", "tool", "finger"}
+    # the last body carries wrist + flange + tool + finger
+    assert np.isclose(robot.model.inertias[3].mass, 1.0 + 0.2 + 1.0 + 0.1)
+    # geometry boxes: wrist and tool shapes united in joint 3's frame; no shape on body 2
+    boxes = robot.body_boxes
+    assert np.all(np.isfinite(boxes[[0, 2]])) and np.all(np.isnan(boxes[1]))
+    assert boxes[2, 1, 2] > 0.05 + 0.01 + 0.06 - 1e-9  # tool box top, 0.12 m tall, 6 cm above the tool frame
+
+
+def test_round_trip_keeps_names_dynamics_friction_and_frames(arm_path, tmp_path, rng):
+    robot = from_urdf(arm_path, base_link="base", lock_joints={"finger_joint": 0.03})
+    out = tmp_path / "back.urdf"
+    text = robot.to_urdf(out)
+    assert "link1" not in text and 'name="upper"' in text and "drake:rotor_inertia" in text
+    back = from_urdf(out)
+    assert back.joint_names == robot.joint_names and back.link_names == robot.link_names
+    assert {c for _, _, c in back.fixed_links} == {c for _, _, c in robot.fixed_links}
+    q, qd, qdd = states(3, rng)
+    assert np.allclose(back.rnea(q, qd, qdd), robot.rnea(q, qd, qdd), atol=1e-9)
+    for attr in ("viscous", "coulomb", "rotor_inertia", "q_min", "q_max", "qd_max", "tau_max"):
+        assert np.allclose(getattr(back, attr), getattr(robot, attr)), attr
+    assert np.allclose(back.reduction[:2], robot.reduction[:2])
+    # the fixed and locked frames sit where they did (finger at its locked 0.03 m)
+    d1, d2 = robot.model.createData(), back.model.createData()
+    pin.framesForwardKinematics(robot.model, d1, q[0])
+    pin.framesForwardKinematics(back.model, d2, q[0])
+    for name in ("tool", "finger", "flange"):
+        a = d1.oMf[robot.model.getFrameId(name)].homogeneous
+        b = d2.oMf[back.model.getFrameId(name)].homogeneous
+        assert np.allclose(a, b, atol=1e-12), name
+
+
+def test_identified_friction_and_rotor_inertia_written_back(tmp_path):
+    robot = cura6()
+    traj = random_feasible_trajectory(robot, harmonics=5, rng=4)
+    q, qd, qdd = traj.sample(np.arange(2000) / 100.0)
+    fv, fc = np.array([2.0, 2.0, 1.5, 0.5, 0.5, 0.3]), np.array([3.0, 3.0, 2.0, 1.0, 1.0, 0.5])
+    ia = np.array([0.0, 0.2, 0.15, 0.05, 0.05, 0.05])
+    noise = np.array([0.5, 0.5, 0.4, 0.1, 0.1, 0.1])
+    tau = robot.rnea(q, qd, qdd) + fv * qd + fc * np.tanh(qd / 0.01) + ia * qdd
+    tau += noise * np.random.default_rng(2).standard_normal(q.shape)
+    model = identify(robot, q, qd, qdd, tau, method="lmi", friction="cubic", rotor_inertia=True)
+    path = tmp_path / "identified.urdf"
+    model.to_urdf(path)
+    back = from_urdf(path)
+    assert back.link_names == ("base_link", *(f"link{j}" for j in range(1, 7)))
+    assert np.allclose(back.params(), model.standard_params(), atol=1e-9)
+    assert np.allclose(back.rotor_inertia, model.theta[model.layout.rotor_slice], atol=1e-12)
+    c = model.friction_coeffs
+    assert np.allclose(back.viscous, c[:, 1]) and np.allclose(back.coulomb, c[:, 0])  # c1 and c0 of the cubic
+    jf = back.friction
+    assert jf is not None and jf.model == "cubic"
+    assert np.allclose(jf.coefficients, c) and np.allclose(jf.velocity_range, model.friction_velocity_range)
+    v = np.linspace(-4, 4, 81)[:, None] * np.ones(6)
+    assert np.allclose(jf.torque(v), model.friction_torque(v), atol=1e-12)
+    # the identified friction is the new prior of a later identification
+    assert np.allclose(back.friction_prior[:, 0], c[:, 1])
+
+
+def test_base_and_tip_choose_the_sub_chain(arm_path, rng):
+    full = from_urdf(arm_path, lock_joints={"torso_joint": 0.3})  # locked explicitly: same as base_link=...
+    sub = from_urdf(arm_path, base_link="base", lock_joints={"torso_joint": 0.3})
+    assert full.n == sub.n == 3
+    q, qd, qdd = states(3, rng)
+    assert np.allclose(full.rnea(q, qd, qdd), sub.rnea(q, qd, qdd), atol=1e-10)
+    # the torso joint free: 4 joints, and the arm's torques at q_torso = 0.3, qd_torso = 0 match the sub-chain
+    four = from_urdf(arm_path)
+    assert four.n == 4 and four.joint_names[0] == "torso_joint"
+    zero = np.zeros((q.shape[0], 1))
+    tau4 = four.rnea(np.hstack([zero + 0.3, q]), np.hstack([zero, qd]), np.hstack([zero, qdd]))
+    assert np.allclose(tau4[:, 1:], sub.rnea(q, qd, qdd), atol=1e-10)
+    # a tip cuts what hangs beyond it, with its mass
+    cut = from_urdf(arm_path, base_link="base", tip_link="flange")
+    assert np.isclose(cut.model.inertias[3].mass, 1.0 + 0.2)
+    assert "tool" not in {c for _, _, c in cut.fixed_links}
+
+
+def test_bodies_and_payloads_leave_and_join_the_prior(arm_path, rng):
+    robot = from_urdf(arm_path, base_link="base")
+    no_tool = from_urdf(arm_path, base_link="base", remove_bodies=["tool"])
+    assert np.isclose(robot.model.inertias[3].mass - no_tool.model.inertias[3].mass, 1.0)
+    assert "tool" in {c for _, _, c in no_tool.fixed_links}  # the frame stays
+    # the same by subtracting the tool's inertia, expressed in joint 3's frame, from the full prior
+    f = robot.model.frames[robot.model.getFrameId("tool")]
+    tool = f.placement.act(pin.Inertia(1.0, np.array([0.0, 0.02, 0.05]), 0.01 * np.eye(3)))
+    sub = robot.subtract_payload(tool)
+    assert np.allclose(sub.params(), no_tool.params(), atol=1e-12)
+    assert np.allclose(sub.add_payload(tool).params(), robot.params(), atol=1e-12)
+    q, qd, qdd = states(3, rng)
+    assert np.allclose(sub.rnea(q, qd, qdd), no_tool.rnea(q, qd, qdd), atol=1e-10)
+    # a payload box on a named body, stacked (unlike with_payload, which replaces)
+    two = robot.add_payload(Payload(0.5), body="j2").add_payload(Payload(0.5), body="fore")
+    assert np.isclose(two.model.inertias[2].mass, robot.model.inertias[2].mass + 1.0)
+    with pytest.raises(ValueError, match="non-physical"):
+        robot.subtract_payload(10.0)
+    with pytest.raises(ValueError, match="no joint or moving link named 'hand'"):
+        robot.add_payload(1.0, body="hand")
+
+
+def test_bad_names_and_unlocked_prismatic_are_clear_errors(arm_path):
+    with pytest.raises(ValueError, match="tip_link 'nope' is not a link"):
+        from_urdf(arm_path, tip_link="nope")
+    with pytest.raises(ValueError, match="lock_joints names 'j9'"):
+        from_urdf(arm_path, lock_joints=["j9"])
+    with pytest.raises(ValueError, match="not below base_link"):
+        from_urdf(arm_path, base_link="fore", tip_link="upper")
+    with pytest.raises(ValueError, match="finger_joint.*only revolute"):
+        from_urdf(arm_path, base_link="base", lock_non_revolute=False)
+
+
+# --- the Panda of example-robot-data, as published ------------------------------------------------------------------
+def panda_urdf() -> Path:
+    """Path of example-robot-data's panda.urdf; skip (with the reason) when the package is not installed."""
+    try:
+        files = importlib.metadata.distribution("example-robot-data").files or []
+    except importlib.metadata.PackageNotFoundError:
+        pytest.skip("example-robot-data is not installed (pip install example-robot-data, in the 'test' extra)")
+    for f in files:
+        if str(f).endswith("robots/panda_description/urdf/panda.urdf"):
+            return Path(f.locate())
+    pytest.skip("example-robot-data has no robots/panda_description/urdf/panda.urdf")
+
+
+def test_panda_with_gripper_loads_as_published(tmp_path, rng):
+    path = panda_urdf()
+    robot = from_urdf(path)
+    assert robot.n == 7 and robot.joint_names == [f"panda_joint{k}" for k in range(1, 8)]
+    assert dict(robot.locked_joints) == {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+    assert np.allclose(robot.viscous, 0.003) and np.allclose(robot.coulomb, 0.0)
+    # oracle: Pinocchio's own reduced model with the fingers locked closed
+    full = pin.buildModelFromUrdf(str(path))
+    ids = [full.getJointId(f"panda_finger_joint{k}") for k in (1, 2)]
+    ref = pin.buildReducedModel(full, ids, pin.neutral(full))
+    q, qd, qdd = states(7, rng, 10)
+    data = ref.createData()
+    expect = np.stack([pin.rnea(ref, data, q[k], qd[k], qdd[k]) for k in range(10)])
+    assert np.allclose(robot.rnea(q, qd, qdd), expect, atol=1e-10)
+    # the last body carries link7, the hand and both fingers; every body has a geometry box holding its COM
+    assert np.isclose(robot.model.inertias[7].mass, 0.735522 + 0.73 + 2 * 0.015, atol=1e-4)
+    boxes = robot.body_boxes
+    assert boxes is not None and np.all(np.isfinite(boxes))
+    coms = np.array([robot.model.inertias[j].lever for j in range(1, 8)])
+    assert np.all(coms >= boxes[:, 0] - 0.02) and np.all(coms <= boxes[:, 1] + 0.02)
+    # round trip: names and the TCP frame survive
+    robot.to_urdf(tmp_path / "panda_back.urdf")
+    back = from_urdf(tmp_path / "panda_back.urdf")
+    assert back.link_names == robot.link_names
+    d1, d2 = robot.model.createData(), back.model.createData()
+    pin.framesForwardKinematics(robot.model, d1, q[0])
+    pin.framesForwardKinematics(back.model, d2, q[0])
+    tcp = "panda_hand_tcp"
+    assert np.allclose(d1.oMf[robot.model.getFrameId(tcp)].homogeneous,
+                       d2.oMf[back.model.getFrameId(tcp)].homogeneous, atol=1e-12)
+    assert np.allclose(back.rnea(q, qd, qdd), expect, atol=1e-9)
+
+
+def test_panda_arm_only_up_to_link8(rng):
+    robot = from_urdf(panda_urdf(), tip_link="panda_link8")
+    assert robot.n == 7 and robot.locked_joints == ()
+    assert np.isclose(robot.model.inertias[7].mass, 0.735522, atol=1e-4)  # no hand, no fingers
+    assert {c for _, _, c in robot.fixed_links} == {"panda_link8"}
