@@ -16,7 +16,7 @@ import hashlib
 import json
 import os
 import socket
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from benchmark.store import REPO_ROOT, atomic_write_text
@@ -74,7 +74,7 @@ UNIT_SOURCES = ("learners", "identification", "benchmark/data", "benchmark/datas
                 "benchmark/stages/windows.py", "benchmark/stages/units.py")
 
 
-@lru_cache(maxsize=None)
+@cache
 def code_version(sources: tuple[str, ...] = UNIT_SOURCES) -> str:
     """SHA-256 (16 hex) over the ``.py`` (and ``.c``) files under ``sources`` (paths relative to the repository)."""
     h = hashlib.sha256()

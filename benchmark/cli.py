@@ -17,7 +17,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "ur10e": ("benchmark.data.ur10e", "cli_main", "load the UR10e set and print its summary and input defects"),
     "excitation": ("identification.excitation", "cli_main", "optimise a Fourier excitation trajectory (IPOPT)"),
     "bless": ("benchmark.regression", "cli_main", "rewrite the metric regression references (quick profile)"),
+    "identify": ("benchmark.identify_cli", "cli_main", "identify any serial arm (URDF + clip files), validate, "
+                 "write the URDF"),
     "identify-ur10e": ("benchmark.ur10e_identification", "cli_main", "identify the UR10e and print validation"),
+    "example-folder": ("benchmark.example_folder", "cli_main", "write an example dataset folder (7-joint arm, "
+                       "SIMULATED)"),
 }
 
 

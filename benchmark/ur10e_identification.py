@@ -1,7 +1,9 @@
 """UR10e identification chain on the real data (MEASURED, not simulated): identify, validate, payload.
 
 ``python -m benchmark identify-ur10e [--root DIR] [--gains all|drvGains|controller] [--filter zero_phase|causal]
-[--json PATH] [--urdf PATH] [--no-payload]``
+[--json PATH] [--urdf PATH] [--no-payload]`` is the ``identify`` command (:mod:`benchmark.identify_cli`: the prior
+row, per-joint RMSE and NRMS, the relative error) on the files below, plus the payload; :func:`run` is the same chain
+for the UR10e dataset plugin's identification stage.
 
 * Data: ``<repo>/../shared/data/ur10e`` (or ``--root`` / ``$TORQUEBENCH_UR10E``), read by
   :func:`benchmark.data.ur10e.load_ur10e_csv_report` with ``repair=True``: corrupted and truncated rows are dropped
@@ -41,7 +43,7 @@ import numpy as np
 
 from benchmark.data.motion import moving_mask, moving_thresholds
 from benchmark.data.preprocess import acceleration
-from benchmark.data.schema import BadInputError, Clip
+from benchmark.data.schema import Clip
 from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of
 from identification.identify import IdentifiedModel, identify
 from identification.payload import identify_payload
@@ -198,12 +200,13 @@ def format_table(results: dict) -> str:
     return "\n".join(lines)
 
 
-def _jsonable(results: dict) -> dict:
-    return {k: v for k, v in results.items() if not k.startswith("_")}
-
-
 def cli_main(argv: list[str] | None = None) -> int:
-    """``python -m benchmark identify-ur10e``: identify the UR10e and print the validation table and payload."""
+    """``python -m benchmark identify-ur10e``: the ``identify`` command (:mod:`benchmark.identify_cli`) on the UR10e
+    files -- the unloaded identification runs, the point-to-point validation run, ``ur10e.urdf`` -- with reflected
+    rotor inertia, the moving-samples table and the vendor's ``tau_des`` as a reference row, once per gain set; then
+    the payload estimates. Exit status 2 with one ``error:`` line for a missing folder or bad input."""
+    from benchmark.identify_cli import format_report, identify_samples, jsonable, samples_of
+
     ap = argparse.ArgumentParser(prog="python -m benchmark identify-ur10e", description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=None,
                     help="dataset folder (default $TORQUEBENCH_UR10E or <repo>/../shared/data/ur10e)")
@@ -221,19 +224,40 @@ def cli_main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     out: dict = {}
     try:
+        if not root.is_dir():
+            raise FileNotFoundError(f"UR10e data folder not found: {root} (see README 'Real data')")
+        files = identification_files(root)
         for k, gs in enumerate(gain_sets):
-            last = k == len(gain_sets) - 1
-            out[gs] = run(root, gains=gs, filter=args.filter, payload=last and not args.no_payload)
-    except (FileNotFoundError, BadInputError) as exc:
+            g = GAIN_SETS[gs]
+            robot = from_urdf(root / "ur10e.urdf", drive_gain=g, name="ur10e")
+
+            def load(p: Path, g=g) -> Clip:
+                clip, report = load_ur10e_csv_report(p, repair=True, gains=g)
+                if report.dropped_rows:
+                    print(report)
+                return clip
+
+            train = samples_of([load(p) for p in files], args.filter)
+            val = samples_of([load(root / VALIDATION_FILE)], args.filter)
+            print(f"UR10e identification (MEASURED data, torque = {gs} x current, acceleration: {args.filter} 2 Hz "
+                  f"Butterworth + difference): {len(files)} unloaded runs, {len(train)} samples")
+            res = identify_samples(robot, train, val, VARIANTS, rotor_inertia=True, moving=True,
+                                   reference_labels={"tau_des": "vendor tau_des"})
+            res["gains"] = gs
+            title = f"\nvalidation on {Path(VALIDATION_FILE).name} (MEASURED UR10e, gains {gs})"
+            print(format_report(res, title=title))
+            if k == len(gain_sets) - 1 and not args.no_payload:
+                res["payload"] = payload_estimates(root, args.filter, print)
+                res["payload_crosscheck"] = payload_estimates(root, args.filter, print, pair=PAYLOAD_PAIR_CHECK)
+            out[gs] = res
+    except (FileNotFoundError, ValueError) as exc:  # BadInputError is a ValueError
         print(f"error: {exc}")
-        return 1
+        return 2
     if args.urdf:
         out[gain_sets[0]]["_models"]["LMI + viscous/Coulomb"].to_urdf(args.urdf)
         print(f"identified URDF ({gain_sets[0]} gains) written to {args.urdf}")
     if args.json:
-        Path(args.json).write_text(json.dumps({gs: _jsonable(r) for gs, r in out.items()}, indent=2))
+        Path(args.json).write_text(json.dumps({gs: jsonable(r) for gs, r in out.items()}, indent=2))
         print(f"results written to {args.json}")
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
-
-

@@ -611,6 +611,8 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
     for jt in joints.values():
         children_of.setdefault(jt.parent, []).append(jt)
     roots = [ln for ln in links if ln not in {jt.child for jt in joints.values()}]
+    if not roots:
+        raise ValueError(f"{path}: malformed URDF (no root link: every link is some joint's child)")
     for what, ln in (("base_link", base_link), ("tip_link", tip_link), *(("remove_bodies", b) for b in remove_bodies)):
         if ln is not None and ln not in links:
             raise ValueError(f"{path}: {what} {ln!r} is not a link of this URDF; links: {sorted(links)}")

@@ -20,11 +20,11 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from learners.windows import WindowSet
 from learners.export import export_numpy, export_torchscript
 from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor, parameter_report
 from learners.train import available_cpus, configure_threads
+from learners.windows import WindowSet
 
 
 def _train_throughput(module: torch.nn.Module, x: np.ndarray, y: torch.Tensor, steps: int, batch: int = 512,

@@ -9,9 +9,14 @@ makes no ranking claim about it. The best epoch's weights are restored either wa
 
 * ``non_finite``: a training or validation loss became NaN or infinite;
 * ``zero_epochs``: no epoch ran (``max_epochs < 1``);
-* ``no_improvement``: no epoch brought the validation loss below the network's starting point (epoch 0, the
-  initialised network, i.e. with its ARX-initialised skip path where it has one), i.e. training learnt nothing
-  (a learning rate of 0, a diverging one, shuffled targets, a broken optimiser).
+* ``no_improvement``: the best validation loss is not below that of the *untrained* network (freshly initialised,
+  before the ARX initialisation of its skip path where it has one): the fit learnt nothing (a learning rate of 0 on
+  a bare network, shuffled targets, a broken optimiser);
+* ``diverged``: the last epoch's validation loss is above ``DIVERGE_FACTOR`` times the starting one (a learning rate
+  far too large): the restored best weights would hide a training that went wrong.
+
+A network whose best epoch is 0 (no epoch improved on its ARX-initialised start) is reported as such
+(``no_gain_over_start``): its network branch added nothing to the linear model it starts from.
 
 Defaults: ``patience = 5`` epochs, ``min_rel_improvement = 1e-3`` (0.1 %): below that, a further epoch changes the
 sum of MAE by far less than the spread over seeds.
@@ -24,8 +29,9 @@ from dataclasses import asdict, dataclass, field
 
 DEFAULT_PATIENCE = 5
 DEFAULT_MIN_REL_IMPROVEMENT = 1e-3
-STOP_REASONS = ("early_stop", "budget", "non_finite", "zero_epochs", "no_improvement")
-FAILED_REASONS = ("non_finite", "zero_epochs", "no_improvement")
+DIVERGE_FACTOR = 10.0
+STOP_REASONS = ("early_stop", "budget", "non_finite", "zero_epochs", "no_improvement", "diverged")
+FAILED_REASONS = ("non_finite", "zero_epochs", "no_improvement", "diverged")
 
 
 class TrainingFailed(RuntimeError):
@@ -64,6 +70,7 @@ class TrainingReport:
     """A network unit's learning curve and how its training ended (stored in every network unit record)."""
 
     history: list[dict] = field(default_factory=list)
+    untrained_val_loss: float = math.nan
     initial_val_loss: float = math.nan
     best_epoch: int = 0
     best_val_loss: float = math.nan
@@ -86,12 +93,16 @@ class TrainingReport:
         """Decide failure once the loop ended (``no_improvement`` / ``zero_epochs``)."""
         if not self.history and self.stop_reason != "non_finite":
             self.stop_reason = "zero_epochs"
-        elif self.stop_reason in ("early_stop", "budget") and self.best_epoch == 0:
-            self.stop_reason = "no_improvement"
+        elif self.stop_reason in ("early_stop", "budget"):
+            untrained = self.initial_val_loss if math.isnan(self.untrained_val_loss) else self.untrained_val_loss
+            if self.history[-1]["val_loss"] > DIVERGE_FACTOR * self.initial_val_loss:
+                self.stop_reason = "diverged"
+            elif not self.best_val_loss < untrained:
+                self.stop_reason = "no_improvement"
         return self
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        d.update(converged=self.converged, status=self.status,
+        d.update(converged=self.converged, status=self.status, no_gain_over_start=self.best_epoch == 0,
                  samples_seen=self.history[-1]["samples_seen"] if self.history else 0)
         return d

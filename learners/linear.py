@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1000.0)
 
 
 def solve_ridge(gram: np.ndarray, zty: np.ndarray, n: int, zv: np.ndarray, yv: np.ndarray,

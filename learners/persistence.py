@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from learners.windows import FORECAST_TASKS, WindowSet
 from learners.base import Predictor
+from learners.windows import FORECAST_TASKS, WindowSet
 
 
 class PersistencePredictor(Predictor):

@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from learners.windows import FORECAST_TASKS, WindowSet, kinematics_rows
 from learners.base import Predictor
 from learners.tcn import CNNTCNPredictor
+from learners.windows import FORECAST_TASKS, WindowSet, kinematics_rows
 
 
 def _robot(robot):

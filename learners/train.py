@@ -31,7 +31,6 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from learners.windows import WindowSet, is_forecast
 from learners.base import Predictor
 from learners.convergence import (
     DEFAULT_MIN_REL_IMPROVEMENT,
@@ -40,6 +39,7 @@ from learners.convergence import (
     TrainingFailed,
     TrainingReport,
 )
+from learners.windows import WindowSet, is_forecast
 
 TARGETS = ("absolute", "increment")
 LR_SCHEDULES = ("plateau", "onecycle", "none")
@@ -214,7 +214,8 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
                  yv: torch.Tensor | None, *, lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
                  patience: int = DEFAULT_PATIENCE, min_rel_improvement: float = DEFAULT_MIN_REL_IMPROVEMENT,
                  lr_schedule: str = "plateau", weight_decay: float = 0.0, seed: int = 0, progress: bool = True,
-                 desc: str = "train", epoch_windows: int | None = None, device: str = "cpu") -> TrainingReport:
+                 desc: str = "train", epoch_windows: int | None = None, device: str = "cpu",
+                 untrained_val_loss: float | None = None) -> TrainingReport:
     """Adam + MSE with early stopping on ``(xv, yv)`` (:mod:`learners.convergence`); restores the best weights;
     returns the :class:`~learners.convergence.TrainingReport` (learning curve, best epoch, stop reason).
 
@@ -241,6 +242,7 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
     report = TrainingReport(max_epochs=int(max_epochs))
     xe, ye = (xv, yv) if xv is not None else (xt, yt)
     report.initial_val_loss = report.best_val_loss = _evaluate(module, xe, ye, dev)
+    report.untrained_val_loss = report.initial_val_loss if untrained_val_loss is None else float(untrained_val_loss)
     stopper = EarlyStopping(patience=patience, min_rel_improvement=min_rel_improvement,
                             best=report.initial_val_loss if np.isfinite(report.initial_val_loss) else np.inf)
     best_state = copy.deepcopy(module.state_dict())
@@ -410,14 +412,16 @@ class NetworkPredictor(Predictor):
             xv = yv = None
         torch.manual_seed(self.seed)
         self.module_ = self._module(self.n_features_, self.n_joints_)
+        untrained = None
         if self.linear_skip:
+            untrained = _evaluate(self.module_, xv, yv) if xv is not None else _evaluate(self.module_, xt, yt)
             self.skip_alpha_ = init_skip(self.module_, xt, yt, xv, yv, seed=self.seed)
         report = train_module(self.module_, xt, yt, xv, yv, lr=self.lr, batch_size=self.batch_size,
                               max_epochs=self.max_epochs, patience=self.patience,
                               min_rel_improvement=self.min_rel_improvement, lr_schedule=self.lr_schedule,
                               weight_decay=self.weight_decay, seed=self.seed, progress=self.progress,
                               desc=self.name or type(self).__name__, epoch_windows=self.epoch_windows,
-                              device=resolve_device(self.device))
+                              device=resolve_device(self.device), untrained_val_loss=untrained)
         self.training_ = report.to_dict()
         self.history_ = report.history
         if report.failed:

@@ -305,7 +305,7 @@ def _curve_panel(ax: plt.Axes, title: str, units: list[dict], width_in: float) -
 
 
 def learning_curves(groups: dict[str, list[dict]], title: str, simulated: bool,
-                    per_page: int = 12) -> list[plt.Figure]:
+                    per_page: int = 16) -> list[plt.Figure]:
     """Training and validation loss against samples seen (log y) of every network unit, one panel per group.
 
     ``groups``: panel title -> unit records with ``training``. The best epoch is starred, the loss before training

@@ -221,9 +221,12 @@ def test_early_stopping_and_budget() -> None:
 
     ws = windows(200, 6)
     with pytest.raises(TrainingFailed) as err:  # lr 0: nothing learnt, which is a failure, never a result
-        make("tcn", channels=8, lr=0.0, max_epochs=50, patience=3, progress=False, n_threads=1, linear_skip=False).fit(ws)
+        make("tcn", channels=8, lr=0.0, max_epochs=50, patience=3, progress=False, n_threads=1,
+             linear_skip=False).fit(ws)
     rep = err.value.report
-    assert err.value.reason == "no_improvement" and len(rep.history) == 3  # epoch 0 is best, 3 epochs without gain
+    assert err.value.reason == "no_improvement" and len(rep.history) == 3  # epoch 0 best, 3 epochs without gain
+    with pytest.raises(TrainingFailed, match="diverged|non_finite"):  # far too large: never a result
+        make("tcn", channels=8, lr=1e3, max_epochs=20, patience=20, progress=False, n_threads=1).fit(ws)
     p = make("tcn", channels=8, lr=3e-2, max_epochs=400, patience=3, min_rel_improvement=0.05, linear_skip=False,
              progress=False,
              n_threads=1).fit(ws)

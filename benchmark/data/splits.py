@@ -27,6 +27,7 @@ import numpy as np
 
 from benchmark.data.schema import Clip
 
+
 @dataclass(frozen=True)
 class PaperSet:
     """One of the paper's three sets: its rule, its table, and the maxima its table implies (the one place)."""

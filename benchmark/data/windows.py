@@ -17,6 +17,7 @@ The paper's optimised input (Section V.B: joint ``i`` gets joints ``i..n`` of ev
 from __future__ import annotations
 
 from collections.abc import Sequence
+
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -81,7 +82,8 @@ def make_windows(clips, window: int, task: str = "forecast", filter: str | None 
     ``clips``: a :class:`~benchmark.data.preprocess.Prepared`, a raw :class:`~benchmark.data.schema.Clip` (then
     preprocessed with ``filter``, default causal for the forecast task and zero-phase for inverse dynamics), or a
     sequence of them; ``cutoff_hz``: the acceleration filter's cut-off for raw clips (default
-    :data:`benchmark.data.preprocess.DEFAULT_CUTOFF_HZ`). ``clip_id`` numbers the clips in the given order. Clips shorter than a window contribute none.
+    :data:`benchmark.data.preprocess.DEFAULT_CUTOFF_HZ`). ``clip_id`` numbers the clips in the given order. Clips
+    shorter than a window contribute none.
     """
     from benchmark.data.preprocess import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER, Prepared, prepare
     from benchmark.data.schema import Clip

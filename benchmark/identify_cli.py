@@ -1,0 +1,391 @@
+"""``python -m benchmark identify``: identify any serial arm from a URDF and clip files, validate, write the URDF.
+
+``python -m benchmark identify --urdf R.urdf --train a.csv b.csv --validate c.csv [--method ols wls lmi]
+[--friction viscous_coulomb ...] [--cutoff-hz F] [--filter zero_phase|causal] [--gains G ...] [--rotor-inertia]
+[--lock JOINT[=POS]] [--base-link L] [--tip-link L] [--repair] [--moving] [--json PATH] [--out identified.urdf]``
+
+* Data: each file is one clip in the generic schema (:mod:`benchmark.data.generic`: CSV with a header, or Parquet;
+  ``t``, ``q1..qn`` [rad], ``qd1..qdn`` [rad/s], ``tau1..taun`` [Nm] and/or ``i1..in`` [A] with ``--gains`` [Nm/A]).
+  Optional ``qdd1..qdn`` [rad/s^2] columns are used as the acceleration instead of differentiating (the output
+  says so, per file); optional ``tau_<name>1..n`` columns (e.g. ``tau_true``, a simulator's noise-free torque, or
+  ``tau_des``, a vendor model) are scored as reference rows on the validation samples.
+* Acceleration otherwise: :func:`benchmark.data.preprocess.acceleration`, Butterworth low-pass of the velocity at
+  ``--cutoff-hz`` (default 2 Hz, order 2), zero-phase by default (offline identification may look ahead), then the
+  difference with the real time stamps.
+* Models: every (method, friction) pair of ``--method`` x ``--friction``; without ``--method`` the identification
+  stage's variants (:data:`benchmark.stages.identification.VARIANTS`). The **prior** row is the URDF's own model:
+  its inertial parameters, its ``<dynamics damping friction>`` (viscous [Nm s/rad] + Coulomb [Nm]) and its rotor
+  inertia, never fitted.
+* Metrics on the validation samples, per joint: RMSE [Nm] and NRMS = 100 RMSE_j / RMS(tau_j) [%]; over all joints
+  the relative error ``100 ||e||_F / ||tau||_F`` [%] (:func:`identification.identify.relative_error_pct`). With
+  ``--moving`` the same on the moving samples alone (some ``|qd_j| > 4 sigma_j``, :mod:`benchmark.data.motion`).
+* ``--out``: the identified URDF of the first LMI variant (identified inertias, friction in ``<dynamics>``, the
+  original link and joint names; :meth:`identification.identify.IdentifiedModel.to_urdf`). OLS/WLS identify base
+  parameters only and have no URDF.
+
+Every bad input (missing or unreadable file, wrong columns, bad values, a URDF that is not a serial arm, a wrong
+gain count, a cut-off past Nyquist, too few samples) is one line ``error: ...`` naming the file and field, exit
+status 2; never a traceback.
+
+The core (:func:`load_clip`, :func:`samples_of`, :func:`identify_samples`, :func:`format_report`) is shared by the
+folder dataset's identification stage (:mod:`benchmark.datasets.folder`) and ``identify-ur10e``
+(:mod:`benchmark.ur10e_identification`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.data.schema import BadInputError, Clip
+
+#: columns groups ``<prefix>1..n`` regrouped into one (T, n) array of ``clip.extra``; a partial group is an error
+ACCEL_PREFIX = "qdd"
+REFERENCE_PREFIX = "tau_"
+METHODS = ("ols", "wls", "lmi")
+PRIOR_LABEL = "prior (URDF)"
+_NUMBERED = re.compile(r"^(.+?)(\d+)$")
+
+
+class IdentifyError(ValueError):
+    """A bad input of the identify command; the message names the file or option and the field."""
+
+
+# --- loading ---------------------------------------------------------------------------------------------------------
+def group_joint_columns(clip: Clip, n: int) -> Clip:
+    """``clip`` with the per-column extras ``qdd1..qdn`` and ``tau_<name>1..n`` stacked into (T, n) arrays
+    ``extra["qdd"]`` [rad/s^2] and ``extra["tau_<name>"]`` [Nm]; other extras are kept as they are.
+
+    A group present only in part (``qdd1..qdd6`` of 7 joints) raises :class:`BadInputError` naming the file and the
+    missing columns.
+    """
+    groups: dict[str, dict[int, str]] = {}
+    for key, val in clip.extra.items():
+        m = _NUMBERED.match(key)
+        if m and np.ndim(val) == 1 and (m.group(1) == ACCEL_PREFIX or m.group(1).startswith(REFERENCE_PREFIX)):
+            groups.setdefault(m.group(1), {})[int(m.group(2))] = key
+    if not groups:
+        return clip
+    extra = dict(clip.extra)
+    for prefix, cols in groups.items():
+        want = set(range(1, n + 1))
+        if set(cols) != want:
+            missing = [f"{prefix}{j}" for j in sorted(want - set(cols))]
+            beyond = [cols[j] for j in sorted(set(cols) - want)]
+            raise BadInputError(f"{clip.meta.source}: column group {prefix}1..{prefix}{n} incomplete for the {n} "
+                                f"joints of the robot: missing {missing}" + (f", beyond: {beyond}" if beyond else ""))
+        extra[prefix] = np.column_stack([extra.pop(cols[j]) for j in range(1, n + 1)])
+    return replace(clip, extra=extra)
+
+
+def load_clip(path: str | Path, robot, repair: bool = False, log: Callable[[str], object] = print,
+              meta=None, gains_from: str | None = None) -> Clip:
+    """One clip in the generic schema for ``robot`` (:func:`benchmark.data.generic.load_table`), joint column
+    groups stacked (:func:`group_joint_columns`); with ``repair`` every dropped row is reported through ``log``.
+
+    ``gains_from``: where drive gains would have come from (e.g. ``"--gains"``) when none were given; a file with
+    current columns but no torque columns is then an error naming it (a silent gain of 1 Nm/A would be wrong).
+    """
+    from benchmark.data.generic import load_table
+
+    clip, report = load_table(path, robot, repair=repair, meta=meta)
+    if report.dropped_rows:
+        log(str(report))
+    if gains_from is not None and clip.current is not None and np.array_equal(clip.tau, clip.current):
+        raise BadInputError(f"{path}: holds motor current (i1..i{robot.n}) but no torque columns (tau1..tau{robot.n})"
+                            f", and no drive gains [Nm/A] were given ({gains_from}) to convert it")
+    return group_joint_columns(clip, robot.n)
+
+
+@dataclass
+class Samples:
+    """Clips concatenated (N, n): q [rad], qd [rad/s], qdd [rad/s^2], tau [Nm], reference torques [Nm]."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    references: dict[str, np.ndarray] = field(default_factory=dict)
+    files: list[str] = field(default_factory=list)
+    #: per file: "qdd columns" (given) or the filter that differentiated the velocity
+    acceleration: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.q.shape[0])
+
+
+def acceleration_of(clip: Clip, filter: str = "zero_phase", cutoff_hz: float = 2.0) -> tuple[np.ndarray, str]:
+    """``(qdd [rad/s^2], how)``: the clip's ``qdd`` columns when it has them, else the low-passed velocity
+    differenced (:func:`benchmark.data.preprocess.acceleration`); ``how`` says which, for the output.
+
+    ``ValueError`` naming the clip's file when the cut-off is not below its Nyquist frequency.
+    """
+    from benchmark.data.preprocess import FILTER_ORDER, acceleration
+
+    if "qdd" in clip.extra:
+        return np.asarray(clip.extra["qdd"], float), "qdd columns (given, not differentiated)"
+    try:
+        qdd = acceleration(clip.t, clip.qd, kind=filter, cutoff_hz=cutoff_hz)
+    except ValueError as exc:
+        raise IdentifyError(f"{clip.meta.source}: acceleration filter: {exc}") from exc
+    return qdd, f"{filter} Butterworth order {FILTER_ORDER} at {cutoff_hz:g} Hz + difference"
+
+
+def samples_of(clips: Sequence[Clip], filter: str = "zero_phase", cutoff_hz: float = 2.0) -> Samples:
+    """Acceleration per clip (:func:`acceleration_of`), then all clips concatenated; reference torques
+    (``extra["tau_<name>"]``) are kept where every clip has them."""
+    if not clips:
+        raise IdentifyError("no clips given")
+    accs = [acceleration_of(c, filter, cutoff_hz) for c in clips]
+    refs = {}
+    names = {k for k, v in clips[0].extra.items() if k.startswith(REFERENCE_PREFIX) and np.ndim(v) == 2}
+    for k in sorted(names):
+        if all(k in c.extra and np.shape(c.extra[k]) == np.shape(c.tau) for c in clips):
+            refs[k] = np.concatenate([c.extra[k] for c in clips])
+    return Samples(q=np.concatenate([c.q for c in clips]), qd=np.concatenate([c.qd for c in clips]),
+                   qdd=np.concatenate([a for a, _ in accs]), tau=np.concatenate([c.tau for c in clips]),
+                   references=refs, files=[Path(str(c.meta.source)).name for c in clips],
+                   acceleration=[how for _, how in accs])
+
+
+# --- metrics and models -------------------------------------------------------------------------------------------
+def errors(pred: np.ndarray, tau: np.ndarray, mask: np.ndarray | None = None) -> dict:
+    """Per joint RMSE [Nm] and NRMS = 100 RMSE / RMS(tau) [%], and the relative error 100 ||e||_F / ||tau||_F [%]
+    (optionally on the ``mask`` rows only)."""
+    from identification.identify import relative_error_pct
+
+    if mask is not None:
+        pred, tau = pred[mask], tau[mask]
+    rmse = np.sqrt(np.mean((pred - tau) ** 2, axis=0))
+    rms = np.sqrt(np.mean(tau**2, axis=0))
+    nrms = 100.0 * rmse / np.where(rms > 0, rms, np.nan)
+    return {"rmse": rmse.tolist(), "nrms_pct": nrms.tolist(), "rel_pct": relative_error_pct(pred, tau)}
+
+
+def prior_torque(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """The URDF's own model [Nm] (N, n): rigid body + friction prior (viscous ``fv qd`` + Coulomb ``fc sgn(qd)``,
+    the smooth sign of :mod:`identification.friction`) + reflected rotor inertia ``I_a qdd`` (URDF transmissions)."""
+    from identification.friction import smooth_sign
+
+    fp = robot.friction_prior
+    return (robot.rnea(q, qd, qdd) + fp[:, 0] * qd + fp[:, 1] * smooth_sign(qd)
+            + np.asarray(robot.rotor_inertia, float) * qdd)
+
+
+def variants_of(methods: Sequence[str] | None, frictions: Sequence[str] | None) -> tuple[tuple[str, str, str], ...]:
+    """``(label, method, friction)`` of every method x friction; the identification stage's variants when neither
+    is given (a friction list alone applies to LMI)."""
+    from benchmark.stages.identification import VARIANTS
+
+    if not methods and not frictions:
+        return VARIANTS
+    ms = list(methods or ["lmi"])
+    fs = list(frictions or ["viscous_coulomb"])
+    return tuple((f"{m.upper()} + {f}", m, f) for m in ms for f in fs)
+
+
+def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tuple[str, str, str]], *,
+                     rotor_inertia: bool = False, moving: bool = True, reference_labels: dict[str, str] | None = None,
+                     log: Callable[[str], object] = print) -> dict:
+    """Identify every variant on ``train``, score it with the prior and the reference torques on ``val``.
+
+    Returns ``{"n_train", "n_val", "files_train", "files_val", "acceleration_train", "acceleration_val",
+    "rest_fraction", "models": {label: entry}, "_models": {label: IdentifiedModel}}``; each entry holds
+    ``method``, ``friction``, ``all`` (and ``moving``) :func:`errors`, training residual RMS [Nm] and timing.
+    """
+    from benchmark.data.motion import moving_mask
+    from identification.identify import identify
+
+    mask = moving_mask(val.qd) if moving else None
+    res: dict = {"robot": robot.name, "n_joints": robot.n, "n_train": len(train), "n_val": len(val),
+                 "files_train": train.files, "files_val": val.files, "acceleration_train": train.acceleration,
+                 "acceleration_val": val.acceleration, "rotor_inertia": bool(rotor_inertia), "models": {}}
+    if mask is not None:
+        res["rest_fraction"] = float(1.0 - mask.mean())
+
+    def entry(pred: np.ndarray, **kw) -> dict:
+        out = {**kw, "all": errors(pred, val.tau)}
+        if mask is not None and mask.any():
+            out["moving"] = errors(pred, val.tau, mask)
+        return out
+
+    prior_train = prior_torque(robot, train.q, train.qd, train.qdd)
+    res["models"][PRIOR_LABEL] = entry(prior_torque(robot, val.q, val.qd, val.qdd), method="prior",
+                                       friction="urdf", train_rms=np.sqrt(np.mean((prior_train - train.tau) ** 2,
+                                                                                  axis=0)).tolist())
+    models = {}
+    for label, method, fric in variants:
+        t0 = time.perf_counter()
+        model = identify(robot, train.q, train.qd, train.qdd, train.tau, method=method, friction=fric,
+                         rotor_inertia=rotor_inertia)
+        e = entry(model.predict(val.q, val.qd, val.qdd), method=method, friction=fric,
+                  train_rms=model.residual_rms.tolist(), time_s=time.perf_counter() - t0,
+                  cond_base_regressor=float(model.info.get("cond_base_regressor", np.nan)))
+        if model.theta is not None:
+            e["masses_kg"] = model.standard_params()[::10].tolist()
+            e["min_pseudo_inertia_eig"] = model.min_pseudo_inertia_eigs().tolist()
+        log(f"  {label}: {model.base.rank} base parameters, cond(W_b) = {e['cond_base_regressor']:.3g}, training "
+            "residual RMS [Nm] " + " ".join(f"{x:.2f}" for x in model.residual_rms)
+            + (", link masses [kg] " + " ".join(f"{x:.2f}" for x in e["masses_kg"]) if "masses_kg" in e else ""))
+        res["models"][label] = e
+        models[label] = model
+    for key, ref in val.references.items():
+        label = (reference_labels or {}).get(key, f"{key} (file columns)")
+        res["models"][label] = entry(ref, method="reference", friction="-")
+    res["_models"] = models
+    return res
+
+
+def format_report(res: dict, title: str = "") -> str:
+    """Validation tables (all samples, and moving samples where scored): per joint ``RMSE (NRMS %)`` and the
+    relative error, one row per model, the prior first."""
+    n = int(res["n_joints"])
+    lines = [title] if title else []
+    lines.append(f"identification: {res['n_train']} samples of {', '.join(res['files_train'])}; acceleration: "
+                 + "; ".join(sorted(set(res["acceleration_train"]))))
+    lines.append(f"validation: {res['n_val']} samples of {', '.join(res['files_val'])}; acceleration: "
+                 + "; ".join(sorted(set(res["acceleration_val"])))
+                 + (f"; {100 * res['rest_fraction']:.0f} % at rest" if "rest_fraction" in res else ""))
+    width = max([24] + [len(k) + 1 for k in res["models"]])
+    for subset in ("all", "moving"):
+        rows = {k: e[subset] for k, e in res["models"].items() if subset in e}
+        if not rows:
+            continue
+        head = "all samples" if subset == "all" else "moving samples only (some |qd_j| > 4 sigma_j)"
+        lines.append(f"\nvalidation, {head}: RMSE [Nm] (NRMS = RMSE / RMS torque [%]) per joint; rel = 100 "
+                     "||e||_F / ||tau||_F [%]")
+        lines.append(f"{'model':<{width}}" + "".join(f"{'j' + str(j + 1):>15}" for j in range(n))
+                     + f"{'sum RMSE':>10}{'rel %':>8}")
+        for label, e in rows.items():
+            cells = "".join(f"{a:>8.3f} ({b:>3.0f}%)" for a, b in zip(e["rmse"], e["nrms_pct"]))
+            lines.append(f"{label:<{width}}{cells}{sum(e['rmse']):>10.3f}{e['rel_pct']:>8.2f}")
+    return "\n".join(lines)
+
+
+def jsonable(res: dict) -> dict:
+    """``res`` without its private (``_``-prefixed) entries."""
+    return {k: v for k, v in res.items() if not k.startswith("_")}
+
+
+# --- the command --------------------------------------------------------------------------------------------------
+def _parse_locks(items: Sequence[str]) -> dict[str, float] | list[str] | None:
+    if not items:
+        return None
+    locks: dict[str, float | None] = {}
+    for it in items:
+        name, _, val = it.partition("=")
+        if not name:
+            raise IdentifyError(f"--lock {it!r}: expected JOINT or JOINT=POSITION")
+        try:
+            locks[name] = float(val) if val else None
+        except ValueError as exc:
+            raise IdentifyError(f"--lock {it!r}: position {val!r} is not a number [rad or m]") from exc
+    if all(v is None for v in locks.values()):
+        return list(locks)
+    if any(v is None for v in locks.values()):
+        raise IdentifyError("--lock: give a position for every locked joint or for none (JOINT=POSITION)")
+    return {k: float(v) for k, v in locks.items() if v is not None}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from identification.friction import FRICTION_ALIASES, FRICTION_MODELS
+
+    ap = argparse.ArgumentParser(prog="python -m benchmark identify", description=__doc__.split("\n")[0])
+    ap.add_argument("--urdf", required=True, help="the robot's URDF (its parameters are the prior row)")
+    ap.add_argument("--train", nargs="+", required=True, metavar="FILE", help="identification clip files")
+    ap.add_argument("--validate", nargs="+", required=True, metavar="FILE", help="validation clip files")
+    ap.add_argument("--method", nargs="+", choices=METHODS, default=None,
+                    help="method(s) (default: the identification stage's variants)")
+    ap.add_argument("--friction", nargs="+", choices=sorted(FRICTION_MODELS) + sorted(FRICTION_ALIASES),
+                    default=None, help="friction model(s) (default viscous_coulomb with --method)")
+    ap.add_argument("--cutoff-hz", type=float, default=None,
+                    help="acceleration filter cut-off [Hz] (default 2, benchmark.data.preprocess)")
+    ap.add_argument("--filter", default="zero_phase", choices=("zero_phase", "causal"),
+                    help="acceleration filter (default zero_phase)")
+    ap.add_argument("--gains", nargs="+", type=float, default=None, metavar="G",
+                    help="drive gains [Nm/A], one per joint or one for all (files with current only)")
+    ap.add_argument("--rotor-inertia", action="store_true", help="identify reflected rotor inertias too")
+    ap.add_argument("--lock", action="append", default=[], metavar="JOINT[=POS]",
+                    help="lock a joint of the URDF (non-revolute joints are locked anyway)")
+    ap.add_argument("--base-link", default=None, help="first link of the arm's sub-chain")
+    ap.add_argument("--tip-link", default=None, help="last link of the arm's sub-chain")
+    ap.add_argument("--repair", action="store_true", help="drop bad rows (each one reported) instead of refusing")
+    ap.add_argument("--moving", action="store_true", help="also score the moving samples alone")
+    ap.add_argument("--json", default=None, help="write the results as JSON here")
+    ap.add_argument("--out", default=None, help="write the identified URDF (first LMI variant) here")
+    return ap
+
+
+def robot_from_args(args: argparse.Namespace):
+    """The robot of ``--urdf`` with ``--gains``, ``--lock``, ``--base-link``, ``--tip-link``."""
+    from benchmark.data.generic import require_file
+    from identification.robot import from_urdf
+
+    urdf = require_file(args.urdf, "URDF file")
+    locks = _parse_locks(args.lock)
+    robot = from_urdf(urdf, base_link=args.base_link, tip_link=args.tip_link, lock_joints=locks)
+    if args.gains is not None:
+        g = np.asarray(args.gains, float)
+        if g.size == 1:
+            g = np.full(robot.n, g[0])
+        if g.size != robot.n:
+            raise IdentifyError(f"--gains: {g.size} values given, {urdf} has {robot.n} joints (give one per joint, "
+                                "or one for all) [Nm/A]")
+        if not np.all(np.isfinite(g) & (g > 0)):
+            raise IdentifyError(f"--gains {args.gains}: every drive gain must be a finite number > 0 [Nm/A]")
+        robot = replace(robot, drive_gain=g)
+    return robot
+
+
+def run_command(args: argparse.Namespace, log: Callable[[str], object] = print) -> dict:
+    """The identify command on parsed arguments; raises on bad input (see :func:`cli_main`)."""
+    robot = robot_from_args(args)
+    cutoff = 2.0 if args.cutoff_hz is None else float(args.cutoff_hz)
+    if not np.isfinite(cutoff) or cutoff <= 0:
+        raise IdentifyError(f"--cutoff-hz {args.cutoff_hz}: expected a number > 0 [Hz]")
+    variants = variants_of(args.method, args.friction)
+    if args.out and not any(m == "lmi" for _, m, _ in variants):
+        raise IdentifyError("--out needs an LMI variant (--method lmi): OLS and WLS identify base parameters only, "
+                            "which make no URDF")
+    gains_from = "--gains" if args.gains is None else None
+    train = samples_of([load_clip(p, robot, args.repair, log, gains_from=gains_from) for p in args.train],
+                       args.filter, cutoff)
+    val = samples_of([load_clip(p, robot, args.repair, log, gains_from=gains_from) for p in args.validate],
+                     args.filter, cutoff)
+    log(f"{robot.name}: {robot.n} joints ({', '.join(robot.joint_names)})"
+        + (f", locked {dict(robot.locked_joints)}" if robot.locked_joints else ""))
+    res = identify_samples(robot, train, val, variants, rotor_inertia=args.rotor_inertia, moving=args.moving, log=log)
+    log(format_report(res))
+    if args.out:
+        label = next(lbl for lbl, m, _ in variants if m == "lmi")
+        res["_models"][label].to_urdf(args.out)
+        res["urdf"] = {"path": str(args.out), "model": label}
+        log(f"identified URDF ({label}) written to {args.out}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(jsonable(res), indent=2))
+        log(f"results written to {args.json}")
+    return res
+
+
+def cli_main(argv: list[str] | None = None) -> int:
+    """Entry point; exit status 0, or 2 with one ``error:`` line for bad input (argparse's own errors too)."""
+    args = build_parser().parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        run_command(args)
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:  # BadInputError, IdentifyError, from_urdf's and identify's ValueErrors
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"total {time.perf_counter() - t0:.1f} s")
+    return 0
