@@ -18,6 +18,10 @@ PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
 SCHEMA_PROFILE = "paper"
 
 
+#: objects whose keys are not the profile's but another schema's, checked in :func:`validate`
+FREE_FORM = ("overrides", "predictor_options")
+
+
 class ConfigError(ValueError):
     """A configuration problem; the message says which key and what was expected."""
 
@@ -49,7 +53,9 @@ def _merge(base: dict, over: dict, source: str, prefix: str = "") -> dict:
             raise ConfigError(f"unknown config key {dotted!r} in {source}; valid keys here: {valid}")
         if isinstance(base[key], dict) and not isinstance(value, dict):
             raise ConfigError(f"config key {dotted!r} in {source} must be an object, got {value!r}")
-        if isinstance(base[key], dict) and base[key] and not key.endswith("_overrides"):
+        if key in FREE_FORM:  # keys checked by validate() against their own schema (twin fields, predictor options)
+            out[key] = {**base[key], **copy.deepcopy(value)}
+        elif isinstance(base[key], dict) and base[key]:
             out[key] = _merge(base[key], value, source, dotted + ".")
         else:
             out[key] = copy.deepcopy(value)

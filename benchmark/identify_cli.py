@@ -244,14 +244,20 @@ def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tup
     return res
 
 
+def _files(names: Sequence[str], most: int = 4) -> str:
+    if len(names) <= most:
+        return ", ".join(names)
+    return f"{len(names)} files ({', '.join(names[:most - 1])}, ..., {names[-1]})"
+
+
 def format_report(res: dict, title: str = "") -> str:
     """Validation tables (all samples, and moving samples where scored): per joint ``RMSE (NRMS %)`` and the
     relative error, one row per model, the prior first."""
     n = int(res["n_joints"])
     lines = [title] if title else []
-    lines.append(f"identification: {res['n_train']} samples of {', '.join(res['files_train'])}; acceleration: "
+    lines.append(f"identification: {res['n_train']} samples of {_files(res['files_train'])}; acceleration: "
                  + "; ".join(sorted(set(res["acceleration_train"]))))
-    lines.append(f"validation: {res['n_val']} samples of {', '.join(res['files_val'])}; acceleration: "
+    lines.append(f"validation: {res['n_val']} samples of {_files(res['files_val'])}; acceleration: "
                  + "; ".join(sorted(set(res["acceleration_val"])))
                  + (f"; {100 * res['rest_fraction']:.0f} % at rest" if "rest_fraction" in res else ""))
     width = max([24] + [len(k) + 1 for k in res["models"]])

@@ -228,11 +228,14 @@ def row_status(row: pd.Series) -> str:
 
 
 def best_row(agg: pd.DataFrame, split: str, task: str, window: int | None = None,
-             noise_scale: float | None = None) -> pd.Series | None:
-    """The best **converged** row of a (split, task) by :data:`RANK_METRIC`; None when no row converged."""
+             noise_scale: float | None = None, filter: str | None = None) -> pd.Series | None:
+    """The best **converged** row of a (split, task) by :data:`RANK_METRIC` (only rows with acceleration filter
+    ``filter`` when given, e.g. the task's default); None when no row qualifies."""
     if agg.empty:
         return None
     sel = agg[(agg["split"] == split) & (agg["task"] == task)]
+    if filter is not None:
+        sel = sel[sel["filter"] == filter]
     if window is not None:
         sel = sel[sel["window"] == window]
     if noise_scale is not None:
@@ -316,15 +319,16 @@ def rank_header(n_joints: int) -> str:
 
 def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_scale: float,
                 noise_floor: dict | None = None, n_joints: int | None = None, with_paper: bool = True,
-                default_filter: str | None = None) -> pd.DataFrame:
+                default_filter: str | None = None, rank_other_filters: bool = False) -> pd.DataFrame:
     """A display table (strings) for one split and task in the paper's layout, predictors as rows.
 
-    Rows: converged ones by :data:`RANK_METRIC` (ranked 1, 2, ...), then not-converged ones (name + "†", not ranked),
-    then failed ones (FAILED with the reason in ``note``), then the references: ``noise_floor`` (metrics dict of
-    measured vs noise-free torque on the same samples) and, with ``with_paper``, the paper's published values (real
-    CURA6 data; forecast task, same number of joints only). ``n_joints``: from the metrics when None.
-    ``default_filter``: the table's acceleration filter (the most common one when None); rows with another are
-    labelled. ``df.attrs["best"]`` maps a column to the row index of its best converged value (bold in Markdown and
+    Rows: converged ones by :data:`RANK_METRIC` (ranked 1, 2, ...), converged rows with another acceleration filter
+    than ``default_filter`` (labelled, e.g. ``tcn [zero-phase]``; not ranked unless ``rank_other_filters``: a
+    look-ahead filter gives a predictor information the others lack), then not-converged ones (name + "†", never
+    ranked), then failed ones (FAILED with the reason in ``note``), then the references: ``noise_floor`` (metrics
+    dict of measured vs noise-free torque on the same samples) and, with ``with_paper``, the paper's published
+    values (real CURA6 data; forecast task, same number of joints only). ``n_joints``: from the metrics when None.
+    ``default_filter``: the table's acceleration filter (the most common one when None). ``df.attrs["best"]`` maps a column to the row index of its best converged value (bold in Markdown and
     LaTeX); :func:`table_notes` gives the footnotes.
     """
     if agg.empty:
@@ -335,8 +339,12 @@ def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_sca
         return pd.DataFrame()
     n = n_joints or _n_joints(sel)
     filt0 = default_filter or default_filter_of(sel["filter"])
-    order = {"ok": 0, "not_converged": 1, "failed": 2}
-    sel["_order"] = [order[row_status(r)] for _, r in sel.iterrows()]
+    order = {"ok": 1, "not_converged": 2, "failed": 3}  # 0: the ranked rows
+
+    def ranked(r: pd.Series) -> bool:
+        return row_status(r) == "ok" and (rank_other_filters or not filter_label(str(r["filter"]), filt0))
+
+    sel["_order"] = [0 if ranked(r) else order[row_status(r)] for _, r in sel.iterrows()]
     rank_col = METRICS[RANK_METRIC].columns(RANK_METRIC, n)[0]
     sel["_rank_value"] = sel[rank_col] if rank_col in sel else math.nan
     sel = sel.sort_values(["_order", "_rank_value"], na_position="last")
@@ -354,9 +362,10 @@ def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_sca
         name = r["predictor"] + filter_label(str(r["filter"]), filt0)
         name += NOT_CONVERGED_MARK if status == "not_converged" else ""
         row = {"predictor": name, "filter": r["filter"], "seeds": int(r["n_seeds"]), "status": STATUS_LABELS[status]}
-        if status == "ok":
+        is_ranked = ranked(r)
+        if is_ranked:
             rank += 1
-        row["rank"] = str(rank) if status == "ok" else "-"
+        row["rank"] = str(rank) if is_ranked else "-"
         if has_training:  # a failed row shows no number at all
             ok_row = status != "failed"
             row["best epoch"] = _epochs(_get(r, "best_epoch", math.nan), _get(r, "best_epoch_std", 0.0)) if ok_row \
@@ -369,13 +378,15 @@ def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_sca
                 continue
             mean = _get(r, col, math.nan)
             row[header] = _pm(mean, _get(r, col + "_std", 0.0) if spec.spread else 0.0, digits[col])
-            if status == "ok" and not _is_missing(mean):
+            if is_ranked and not _is_missing(mean):
                 ranked_values[header].append((float(mean) if spec.lower_is_better else -float(mean), len(rows)))
         if status == "failed":
             row["note"] = str(_get(r, "failure", "")) or "no metrics recorded"
         elif status == "not_converged":
             stop = _get(r, "stop_reason", "")
             row["note"] = f"not converged (stop: {stop})" if stop else "not converged"
+        elif not is_ranked:
+            row["note"] = "other filter: not ranked"
         else:
             row["note"] = ""
         rows.append(row)
@@ -442,10 +453,11 @@ def table_notes(df: pd.DataFrame, default_filter: str | None = None) -> list[str
             [f for f, p in zip(df.get("filter", []), df["predictor"]) if "[" not in p])
         default_txt = FILTER_LABELS.get(default, default) if default else "the table's"
         notes.append(", ".join(f"[{lab}]" for lab in labels) + f": rows with another acceleration filter than the "
-                     f"table's default ({default_txt}); zero-phase is the paper's look-ahead preprocessing.")
+                     f"table's default ({default_txt}), not ranked against it; zero-phase is the paper's look-ahead "
+                     "preprocessing.")
     if "rank" in df and (df["rank"] == "1").any():
-        notes.append("rank: converged rows ordered by " + _rank_header_of(df) + "; not-converged and failed rows "
-                     "are never ranked.")
+        notes.append("rank: converged rows with the table's filter ordered by " + _rank_header_of(df)
+                     + "; not-converged and failed rows are never ranked.")
     return notes
 
 

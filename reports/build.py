@@ -419,7 +419,7 @@ def headline_grid(res: dict, agg: pd.DataFrame) -> tuple[Grid, list[str]]:
     best_of: dict[int, str] = {}
     for k, (split, task) in enumerate(columns):
         sel = agg[(agg["split"] == split) & (agg["task"] == task)]
-        best = tables_mod.best_row(sel, split, task)
+        best = tables_mod.best_row(sel, split, task, filter=filters.get(task))
         ranked = sel[sel["status"] == "ok"] if "status" in sel else sel
         ranked = ranked.sort_values("sum_mae") if "sum_mae" in ranked else ranked.iloc[0:0]
         for _, r in sel.iterrows():
@@ -473,13 +473,14 @@ def headline_grid(res: dict, agg: pd.DataFrame) -> tuple[Grid, list[str]]:
     explain = ["Σ MAE [Nm] = sum over joints of the per-joint MAE, mean ± std over seeds"
                + (f", window {window}" if window is not None else "")
                + (f", noise x{noise:g}" if noise is not None else "") + ". "
-               "* and bold: the best converged predictor of the column. "
+               "* and bold: the best converged predictor of the column (with the task's default filter). "
                f"{tables_mod.NOT_CONVERGED_MARK}: not converged (never ranked). FAILED: no result (see Failed units)."]
     labelled = sorted({lab for name in names for lab in tables_mod.FILTER_LABELS.values() if f"[{lab}]" in name})
     if labelled:
         defaults = ", ".join(f"{task_label(t)}: {tables_mod.FILTER_LABELS.get(f, f)}" for t, f in filters.items() if f)
         explain.append(", ".join(f"[{lab}]" for lab in labelled) + " rows use another acceleration filter than the "
-                       f"task's default ({defaults}); zero-phase is the paper's look-ahead preprocessing.")
+                       f"task's default ({defaults}) and are not ranked against it; zero-phase is the paper's "
+                       "look-ahead preprocessing.")
     return Grid(header=header, rows=rows, row_styles=row_styles, cell_styles=cell_styles, repeat=1,
                 sizes=(8.0, 7.5, 7.0, 6.5, 6.0), max_cell=16), explain
 
@@ -489,7 +490,7 @@ def _unit_name(r: dict) -> str:
             f" seed {r.get('seed')}" + (f", window {r['window']}" if r.get("group", "main") != "main" else "") + ")")
 
 
-def convergence_flags(res: dict, limit: int = 24) -> list[str]:
+def convergence_flags(res: dict, limit: int = 10) -> list[str]:
     """Sentences on the network units that did not converge and the units that failed (all groups)."""
     recs = res.get("records", [])
     nets = [r for r in recs if r.get("training")]

@@ -1,0 +1,636 @@
+"""Collision detection as the downstream test of a joint-torque model (:mod:`benchmark.detection`).
+
+A torque model is worth what the contact detector built on it is worth. Per unit (main group, first seed:
+:func:`evaluate_unit`, called from :func:`benchmark.stages.units.run_unit`), the fitted predictor's residual
+``r = tau_measured - predicted`` is computed on
+
+* the split's **contact-free validation** clips (all their windows, targets ``W_max..T-1`` of each clip): the
+  per-joint thresholds are set there for ``detection.false_alarms_per_h`` false alarms per hour
+  (:func:`benchmark.detection.detector.set_thresholds`), optionally on a causal moving average of ``r``
+  (``detection.smoothing_samples``);
+* the split's **contact-injected test** clips (:func:`benchmark.detection.contacts.inject`: impulses and sustained
+  pushes of several magnitudes on every joint, at rest and in motion, added to the measured torque *before*
+  windowing, deterministic by ``detection.contacts.seed``; the same contacts for every predictor of a split): delay
+  per contact [ms], missed contacts, false alarms per hour on the contact-free test samples, the smallest detected
+  external torque per joint, and an ROC (detection rate vs measured false alarms per hour, thresholds set on the
+  validation residuals for each rate of ``detection.roc_false_alarms_per_h``).
+
+**The trap.** A forecast predictor reads the measured torque up to ``t``; with a contact that torque holds the
+contact, so the prediction follows it within a sample or two (persistence exactly: ``r(t+1) = tau(t+1) - tau(t)``,
+the contact's *change*). Its residual shows a push's onset (and release), not the push, and its low MAE says nothing
+about detection. Inverse-dynamics predictors and observers on the identified model read no torque and see the whole
+contact. The tables put the MAE beside the detection numbers to show it.
+
+Reference rows, scored on the same samples with the same thresholds rule:
+
+* the **generalised-momentum observer** (:mod:`benchmark.detection.observer`) on the LMI + viscous/Coulomb (+ rotor
+  inertia) model identified on the split's training clips (zero-phase preprocessing), gain ``detection.observer.
+  gain_hz`` (5 Hz): :func:`observer_detection`;
+* where the dataset knows the noise-free torque (the twin): the **oracle** residual ``tau_measured - tau_true`` (the
+  sensor noise alone), the best any model of the torque could do: :func:`oracle_detection`.
+
+**Real contacts** (UR10e ``collision/``, labelled by :mod:`benchmark.detection.labels`): with a dataset that has the
+push recordings (its ``root(cfg)`` folder holds ``collision/``: the UR10e plugin) every unit's predictor and the
+observer are also scored on them (detection delay from the labelled onset, false alarms outside the episodes);
+otherwise, when ``detection.ur10e_pushes.enabled`` and the UR10e data are present, the observer alone is (identified
+and thresholded on the UR10e excitation runs, MEASURED data, labelled so).
+
+:func:`detection_stage` (after all units) writes ``tables/detection_<split>_<task>.csv|md`` and
+``tables/detection_ur10e_pushes.csv|md`` and returns the dict stored in ``results.json`` (``pages`` of
+:mod:`reports.detection_figures` draws it). Every table and figure carries the dataset's label.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.detection.contacts import Contact, ContactSpec, Injection, inject
+from benchmark.detection.detector import Rows, free_mask, roc, score, set_thresholds, smooth
+from benchmark.stages.windows import max_window, trimmed_windows
+
+#: the ``detection`` config section with its defaults (keys missing from a run's config take these)
+DEFAULTS: dict = {
+    "enabled": True,
+    "false_alarms_per_h": 1.0,  # configured false-alarm rate [1/h of recording, moving and resting]
+    "smoothing_samples": 1,  # causal moving average of the residual [samples]; 1 = raw
+    "merge_s": 1.0,  # alarms closer than this are one event [s]
+    "grace_s": 0.25,  # a contact counts as detected up to this long after its end [s]
+    "guard_s": 1.0,  # samples after a contact excluded from the false-alarm count [s] (at least W_max + smoothing)
+    "min_events": 5,  # thresholds are read off the data when it holds this many events, else extrapolated
+    "roc_false_alarms_per_h": [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0],
+    "trace_pre_s": 1.0,  # residual trace around a contact: before its onset [s]
+    "trace_post_s": 1.0,  # and after its end [s]
+    "contacts": {"seed": 0, "kinds": ["impulse", "sustained"], "levels": [0.05, 0.1, 0.2, 0.4],
+                 "impulse_s": 0.08, "sustained_s": [1.0, 3.0], "ramp_s": 0.2, "gap_s": [2.0, 5.0],
+                 "search_s": 5.0, "repeats": 1, "max_replicas": 8},
+    "observer": {"enabled": True, "gain_hz": 5.0, "method": "lmi", "friction": "viscous_coulomb",
+                 "rotor_inertia": True},
+    "ur10e_pushes": {"enabled": True, "pre_s": 0.5, "post_s": 1.0},
+}
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if k in out and isinstance(out[k], dict) and isinstance(v, dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def detection_config(cfg: dict) -> dict:
+    """The run's ``detection`` section over :data:`DEFAULTS`."""
+    return _merge(DEFAULTS, cfg.get("detection", {}) or {})
+
+
+def _clean(obj):
+    """JSON-able copy: numpy to Python, NaN/inf to None."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+# --- the data of a split: contact-free validation, contact-injected test --------------------------------------------
+@dataclass
+class SetData:
+    """Evaluated samples (targets ``W_max..T-1`` of each clip) of a list of clips."""
+
+    clips: list
+    rows: Rows
+    y: np.ndarray  # (B, n) measured torque [Nm] (contacts included)
+    true: np.ndarray | None  # (B, n) noise-free contact-free torque [Nm] (simulator only)
+    ext: np.ndarray  # (B, n) injected external torque [Nm] (0 on validation)
+    moving: np.ndarray  # (B,) bool
+
+
+@dataclass
+class SplitData:
+    """Everything the detection scores of one split need apart from a predictor."""
+
+    key: tuple
+    val: SetData
+    test: SetData
+    injection: Injection
+    free: np.ndarray  # (B_test,) contact-free rows
+    rate_hz: float
+    w_max: int
+    guard: int
+    grace: int
+    merge: int
+    pushes: PushData | None = None
+
+
+@dataclass
+class PushData:
+    """UR10e push recordings at the run's rate, their labels and evaluated rows (MEASURED)."""
+
+    clips: list
+    rows: Rows
+    y: np.ndarray
+    episodes: list  # PushEpisode, those with the onset inside the evaluated samples
+    skipped: list  # PushEpisode before the first evaluated sample
+    files: list[str]
+    labels: dict = field(default_factory=dict)  # PushLabels.to_dict()
+
+
+def _set_data(clips: list, w_max: int, rate_hz: float, true_of) -> SetData:
+    from benchmark.data.motion import moving_mask
+
+    cl, sm, ys, tr, ex, mv = [], [], [], [], [], []
+    have_true = True
+    for k, c in enumerate(clips):
+        T = len(c)
+        if T <= w_max:
+            continue
+        s = np.arange(w_max, T)
+        cl.append(np.full(s.size, k, dtype=np.int64))
+        sm.append(s)
+        ys.append(np.asarray(c.tau, float)[w_max:])
+        t = true_of(c)
+        have_true = have_true and t is not None
+        tr.append(None if t is None else np.asarray(t, float)[w_max:])
+        e = c.extra.get("tau_ext")
+        ex.append(np.zeros_like(ys[-1]) if e is None else np.asarray(e, float)[w_max:])
+        mv.append(moving_mask(np.asarray(c.qd, float))[w_max:])
+    rows = Rows(clip=np.concatenate(cl), sample=np.concatenate(sm), rate_hz=rate_hz)
+    return SetData(clips=clips, rows=rows, y=np.concatenate(ys), true=np.concatenate(tr) if have_true else None,
+                   ext=np.concatenate(ex), moving=np.concatenate(mv))
+
+
+def split_data(runner, split: str, noise_scale: float | None = None) -> SplitData:
+    """The contact-free validation and contact-injected test data of ``split`` (cached on the runner)."""
+    cfg = runner.cfg
+    dc = detection_config(cfg)
+    s = float(cfg["twin"]["noise_scale"]) if noise_scale is None else float(noise_scale)
+    key = (s, split, repr(dc))
+    cache = runner.__dict__.setdefault("_detection_splits", {})
+    if key in cache:
+        return cache[key]
+    sp = runner.splits[s][split]
+    rate = float(runner.dataset.rate_hz(cfg))
+    w_max = max_window(cfg)
+    m = int(dc["smoothing_samples"])
+    guard = max(int(round(dc["guard_s"] * rate)), w_max + m)
+    grace = max(int(round(dc["grace_s"] * rate)), 1)
+    merge = max(int(round(dc["merge_s"] * rate)), 1)
+    spec = ContactSpec.from_config(dc["contacts"])
+    gain = getattr(runner.robot, "drive_gain", None)
+    inj = inject(list(sp.test), spec, rate, first=w_max + int(round(spec.gap_s[0] * rate)), guard=guard,
+                 gain=gain)
+    true_of = runner.dataset.noise_free_torque
+    val = _set_data(list(sp.val), w_max, rate, true_of)
+    test = _set_data(inj.clips, w_max, rate, true_of)
+    free = free_mask(test.rows, inj.contacts, guard)
+    data = SplitData(key=key, val=val, test=test, injection=inj, free=free, rate_hz=rate, w_max=w_max, guard=guard,
+                     grace=grace, merge=merge)
+    data.pushes = _push_data(runner, rate, w_max)
+    cache[key] = data
+    return data
+
+
+# --- UR10e pushes ------------------------------------------------------------------------------------------------
+def _push_source(runner):
+    """``(dataset, cfg, root)`` whose push recordings the run scores, or None (module docstring)."""
+    from benchmark.detection.labels import collision_files
+
+    ds = runner.dataset
+    root_of = getattr(ds, "root", None)
+    if callable(root_of) and hasattr(ds, "gains"):
+        root = Path(root_of(runner.cfg))
+        if collision_files(root):
+            return ds, runner.cfg, root
+    return None
+
+
+def _load_pushes(ds, cfg: dict, root: Path, rate_hz: float, w_max: int) -> PushData:
+    from dataclasses import replace
+
+    from benchmark.data.ur10e import load_ur10e_csv_report
+    from benchmark.detection.labels import collision_files, push_labels
+
+    gains_name = cfg["ur10e"]["gains"]
+    labels = push_labels(root, gains_name)
+    clips, files = [], []
+    for f in collision_files(root):
+        clip, _ = load_ur10e_csv_report(f, repair=True, gains=ds.gains(cfg))
+        native = 1.0 / float(np.median(np.diff(clip.t)))
+        step = max(1, int(round(native / rate_hz)))
+        sl = slice(0, None, step)
+        clips.append(replace(clip, t=clip.t[sl], q=clip.q[sl], qd=clip.qd[sl], current=clip.current[sl],
+                             tau=clip.tau[sl], extra={k: v[sl] for k, v in clip.extra.items()}))
+        files.append(f.name)
+    sd = _set_data(clips, w_max, rate_hz, lambda c: None)
+    eps, skipped = [], []
+    for e in labels.episodes:
+        k = files.index(e.file)
+        (eps if e.onset_s - e.onset_jitter_s >= clips[k].t[w_max] else skipped).append(e)
+    return PushData(clips=clips, rows=sd.rows, y=sd.y, episodes=eps, skipped=skipped, files=files,
+                    labels=labels.to_dict())
+
+
+def _push_data(runner, rate_hz: float, w_max: int) -> PushData | None:
+    src = _push_source(runner)
+    if src is None or not detection_config(runner.cfg)["ur10e_pushes"]["enabled"]:
+        return None
+    cache = runner.__dict__.setdefault("_detection_pushes", {})
+    key = (rate_hz, w_max)
+    if key not in cache:
+        cache[key] = _load_pushes(*src, rate_hz, w_max)
+    return cache[key]
+
+
+def score_pushes(r: np.ndarray, pd: PushData, th, merge: int, pre_s: float, post_s: float) -> dict:
+    """Detection of the labelled pushes and false alarms outside them (thresholds ``th`` set elsewhere)."""
+    from benchmark.detection.detector import alarms, event_starts
+
+    x = smooth(r, pd.rows, th.smoothing)
+    al = alarms(x, th).any(axis=1)
+    t = np.concatenate([pd.clips[int(c)].t[int(s)] for c, s in zip(pd.rows.clip[:1], pd.rows.sample[:1])])
+    t = np.array([pd.clips[int(c)].t[int(s)] for c, s in zip(pd.rows.clip, pd.rows.sample)])
+    fname = np.array([pd.files[int(c)] for c in pd.rows.clip])
+    outside = np.ones(len(t), dtype=bool)
+    for e in pd.episodes + pd.skipped:
+        outside &= ~((fname == e.file) & (t >= e.onset_s - pre_s) & (t <= e.end_s + post_s))
+    per = []
+    for e in pd.episodes:
+        win = np.flatnonzero((fname == e.file) & (t >= e.onset_s - e.onset_jitter_s) & (t <= e.end_s))
+        hit = win[al[win]]
+        per.append({"file": e.file, "onset_s": e.onset_s, "detected": bool(hit.size),
+                    "delay_ms": 1000.0 * (t[hit[0]] - e.onset_s) if hit.size else float("nan"),
+                    "onset_jitter_ms": 1000.0 * e.onset_jitter_s, "peak_nm": e.peak_nm, "joint": e.joint})
+    starts = event_starts(al, pd.rows, merge)
+    n_fa = int(np.count_nonzero(outside[starts])) if starts.size else 0
+    hours = float(np.count_nonzero(outside)) / pd.rows.rate_hz / 3600.0
+    delays = [p["delay_ms"] for p in per if p["detected"]]
+    return {"n": len(per), "detected": int(sum(p["detected"] for p in per)),
+            "delay_median_ms": float(np.median(delays)) if delays else float("nan"),
+            "delay_p90_ms": float(np.percentile(delays, 90)) if delays else float("nan"),
+            "false_alarms": n_fa, "free_hours": hours, "false_alarms_per_h": n_fa / hours if hours else float("nan"),
+            "skipped": len(pd.skipped), "per_episode": per}
+
+
+# --- scoring a residual -------------------------------------------------------------------------------------------
+def trace_contacts(contacts: list[Contact]) -> list[int]:
+    """Indices of the contacts drawn in the residual traces: a sustained push in motion, one at rest, an impulse
+    (each at the second-largest level where there is one)."""
+    if not contacts:
+        return []
+    levels = sorted({c.level for c in contacts})
+    lv = levels[-2] if len(levels) > 1 else levels[-1]
+    out = []
+    for kind, phase in (("sustained", "moving"), ("sustained", "resting"), ("impulse", None)):
+        cand = [i for i, c in enumerate(contacts) if c.kind == kind and (phase is None or c.phase == phase)]
+        best = [i for i in cand if contacts[i].level == lv] or cand
+        if best:
+            out.append(best[0])
+    return out
+
+
+def _traces(x: np.ndarray, data: SplitData, th, dc: dict) -> list[dict]:
+    rows = data.test.rows
+    first = rows.row_of()
+    out = []
+    pre = int(round(dc["trace_pre_s"] * data.rate_hz))
+    post = int(round(dc["trace_post_s"] * data.rate_hz))
+    for i in trace_contacts(data.injection.contacts):
+        c = data.injection.contacts[i]
+        a, s0 = first[c.clip]
+        lo = max(a, a + c.start - s0 - pre)
+        hi = min(a + c.end - s0 + post, a + int(np.count_nonzero(rows.clip == c.clip)))
+        j = c.joint
+        out.append({"contact": i, "joint": j, "kind": c.kind, "phase": c.phase, "torque_nm": c.torque_nm,
+                    "t_s": ((rows.sample[lo:hi] - c.start) / data.rate_hz).tolist(), "r": x[lo:hi, j].tolist(),
+                    "tau_ext": data.test.ext[lo:hi, j].tolist(), "threshold_nm": float(th.c[j]),
+                    "center_nm": float(th.m[j]), "duration_s": (c.end - c.start) / data.rate_hz})
+    return out
+
+
+def evaluate_residuals(data: SplitData, r_val: np.ndarray, r_test: np.ndarray, dc: dict,
+                       r_push: np.ndarray | None = None) -> dict:
+    """Thresholds on ``r_val`` at the configured rate, the contacts' detection on ``r_test``, the ROC, the traces,
+    and (with ``r_push``) the UR10e pushes. Residuals [Nm] on the rows of ``data.val`` / ``data.test``."""
+    m = int(dc["smoothing_samples"])
+    th = set_thresholds(r_val, data.val.rows, float(dc["false_alarms_per_h"]), smoothing=m, merge=data.merge,
+                        min_events=int(dc["min_events"]))
+    xt = smooth(r_test, data.test.rows, m)
+    res = score(xt, data.test.rows, data.injection.contacts, data.free, th, data.grace, smoothed=True)
+    res["thresholds"] = th.to_dict()
+    res["roc"] = roc(r_val, data.val.rows, r_test, data.test.rows, data.injection.contacts, data.free,
+                     dc["roc_false_alarms_per_h"], smoothing=m, merge=data.merge, grace=data.grace,
+                     min_events=int(dc["min_events"]))
+    res["traces"] = _traces(xt, data, th, dc)
+    res["residual_rms_val_nm"] = np.sqrt(np.mean((r_val - np.median(r_val, axis=0)) ** 2, axis=0)).tolist()
+    if r_push is not None and data.pushes is not None:
+        pu = dc["ur10e_pushes"]
+        res["ur10e_pushes"] = score_pushes(r_push, data.pushes, th, data.merge, pu["pre_s"], pu["post_s"])
+    res["status"] = "ok"
+    return res
+
+
+# --- per unit ---------------------------------------------------------------------------------------------------
+def _unit_windows(runner, unit, data: SplitData):
+    """Windows of the validation, injected test and push clips for the unit's task/window/filter (the last key is
+    kept on the runner: units are enumerated data-major)."""
+    key = (data.key, unit.task, unit.window, unit.filter)
+    cached = runner.__dict__.get("_detection_windows")
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    runner._detection_windows = None
+    w_max, cut = data.w_max, runner.dataset.cutoff_hz(runner.cfg)
+
+    def wins(clips):
+        return trimmed_windows(clips, unit.window, unit.task, unit.filter, w_max, cut)
+
+    out = (wins(data.val.clips), wins(data.test.clips),
+           wins(data.pushes.clips) if data.pushes is not None else None)
+    for ws, sd in ((out[0], data.val), (out[1], data.test)):
+        if len(ws) != len(sd.rows) or not np.allclose(ws.y, sd.y, rtol=0, atol=1e-9):
+            raise RuntimeError("detection windows are not aligned with the evaluated samples")
+    runner._detection_windows = (key, out)
+    return out
+
+
+def evaluate_unit(runner, unit, pred_obj) -> dict:
+    """Detection scores of a fitted predictor (module docstring); a failure is recorded, never raised."""
+    try:
+        dc = detection_config(runner.cfg)
+        data = split_data(runner, unit.split, unit.noise_scale)
+        wv, wt, wp = _unit_windows(runner, unit, data)
+        r_val = wv.y - np.asarray(pred_obj.predict(wv), float)
+        r_test = wt.y - np.asarray(pred_obj.predict(wt), float)
+        r_push = None if wp is None else wp.y - np.asarray(pred_obj.predict(wp), float)
+        if not (np.all(np.isfinite(r_val)) and np.all(np.isfinite(r_test))):
+            raise FloatingPointError("non-finite predictions on the detection windows")
+        res = evaluate_residuals(data, r_val, r_test, dc, r_push)
+        res["label"] = runner.dataset.label
+        return _clean(res)
+    except Exception as exc:  # noqa: BLE001 - a unit's detection failure is recorded, the run goes on
+        return {"status": "failed", "failure": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=6)}
+
+
+# --- reference detectors ------------------------------------------------------------------------------------------
+def _observer_model(runner, split: str, noise_scale: float, oc: dict):
+    from benchmark.detection.observer import identify_for_observer
+
+    cache = runner.__dict__.setdefault("_detection_models", {})
+    key = (noise_scale, split, repr(oc))
+    if key not in cache:
+        sp = runner.splits[noise_scale][split]
+        cache[key] = identify_for_observer(runner.robot, sp.train, method=oc["method"], friction=oc["friction"],
+                                           rotor_inertia=bool(oc["rotor_inertia"]),
+                                           cutoff_hz=runner.dataset.cutoff_hz(runner.cfg),
+                                           max_samples=runner.cfg["training"].get("max_identification_samples"))
+    return cache[key]
+
+
+def _observer_residual(dyn, sd_clips: list, rows: Rows, gain_hz: float) -> np.ndarray:
+    from benchmark.detection.observer import momentum_observer
+
+    out = np.empty((len(rows), sd_clips[0].n_joints))
+    for a, b in rows.segments():
+        c = sd_clips[int(rows.clip[a])]
+        r = momentum_observer(dyn, c.t, c.q, c.qd, c.tau, gain_hz)
+        out[a:b] = r[rows.sample[a:b]]
+    return out
+
+
+def observer_detection(runner, split: str, noise_scale: float | None = None) -> dict:
+    """The momentum observer on the model identified on ``split``'s training clips, scored exactly like the
+    predictors (same contact-free validation for its thresholds, same injected test samples, same pushes)."""
+    from benchmark.detection.observer import dynamics_from_identified
+
+    try:
+        dc = detection_config(runner.cfg)
+        oc = dc["observer"]
+        s = float(runner.cfg["twin"]["noise_scale"]) if noise_scale is None else float(noise_scale)
+        data = split_data(runner, split, s)
+        model = _observer_model(runner, split, s, oc)
+        dyn = dynamics_from_identified(model)
+        g = float(oc["gain_hz"])
+        r_val = _observer_residual(dyn, data.val.clips, data.val.rows, g)
+        r_test = _observer_residual(dyn, data.test.clips, data.test.rows, g)
+        r_push = None if data.pushes is None else _observer_residual(dyn, data.pushes.clips, data.pushes.rows, g)
+        res = evaluate_residuals(data, r_val, r_test, dc, r_push)
+        res["observer"] = {"gain_hz": g, "K_per_s": 2 * math.pi * g, "model": dyn.description,
+                           "identified_samples": model.n_samples, "rate_hz": data.rate_hz,
+                           "a_per_step": math.exp(-2 * math.pi * g / data.rate_hz)}
+        res["label"] = runner.dataset.label
+        return _clean(res)
+    except Exception as exc:  # noqa: BLE001 - reported in the table, the stage goes on
+        return {"status": "failed", "failure": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=6)}
+
+
+def oracle_detection(runner, split: str, noise_scale: float | None = None) -> dict | None:
+    """The residual ``tau_measured - tau_true`` (sensor noise and the contacts only) where the dataset knows the
+    noise-free torque; None elsewhere."""
+    dc = detection_config(runner.cfg)
+    data = split_data(runner, split, noise_scale)
+    if data.val.true is None or data.test.true is None:
+        return None
+    res = evaluate_residuals(data, data.val.y - data.val.true, data.test.y - data.test.true, dc)
+    res["label"] = runner.dataset.label
+    return _clean(res)
+
+
+def ur10e_observer_detection(runner) -> dict | None:
+    """The observer on the UR10e pushes when the run's dataset has none (MEASURED data, labelled so): identified on
+    the UR10e excitation runs (80 % of each), thresholds on their last 20 %, the run's false-alarm rate; at the UR10e
+    plugin's rate (``ur10e.decimate``). None when disabled or the data are absent."""
+    from benchmark.datasets.ur10e import SPLIT, UR10eDataset
+    from benchmark.detection.labels import collision_files
+    from benchmark.detection.observer import dynamics_from_identified, identify_for_observer
+
+    dc = detection_config(runner.cfg)
+    if not dc["ur10e_pushes"]["enabled"] or _push_source(runner) is not None:
+        return None
+    ds = UR10eDataset()
+    cfg = runner.cfg
+    root = ds.root(cfg)
+    if not collision_files(root):
+        return None
+    try:
+        splits, _ = ds.load(cfg, 1.0, log=lambda *a: None)
+        sp = splits[SPLIT]
+        rate = ds.rate_hz(cfg)
+        w_max = max_window(cfg)
+        oc = dc["observer"]
+        model = identify_for_observer(ds.robot(cfg), sp.train, method=oc["method"], friction=oc["friction"],
+                                      rotor_inertia=bool(oc["rotor_inertia"]), cutoff_hz=ds.cutoff_hz(cfg),
+                                      max_samples=cfg["training"].get("max_identification_samples"))
+        dyn = dynamics_from_identified(model)
+        val = _set_data(list(sp.val), w_max, rate, lambda c: None)
+        pd = _load_pushes(ds, cfg, root, rate, w_max)
+        g = float(oc["gain_hz"])
+        r_val = _observer_residual(dyn, val.clips, val.rows, g)
+        merge = max(int(round(dc["merge_s"] * rate)), 1)
+        th = set_thresholds(r_val, val.rows, float(dc["false_alarms_per_h"]), smoothing=int(dc["smoothing_samples"]),
+                            merge=merge, min_events=int(dc["min_events"]))
+        r_push = _observer_residual(dyn, pd.clips, pd.rows, g)
+        res = score_pushes(r_push, pd, th, merge, dc["ur10e_pushes"]["pre_s"], dc["ur10e_pushes"]["post_s"])
+        res["thresholds"] = th.to_dict()
+        res["observer"] = {"gain_hz": g, "model": dyn.description, "rate_hz": rate}
+        res["labels"] = pd.labels
+        res["label"] = ds.label
+        res["status"] = "ok"
+        return _clean(res)
+    except Exception as exc:  # noqa: BLE001
+        return {"status": "failed", "failure": f"{type(exc).__name__}: {exc}", "label": ds.label}
+
+
+# --- tables -------------------------------------------------------------------------------------------------------
+def _fmt(x, nd: int = 0) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    return f"{x:.{nd}f}"
+
+
+def table_row(name: str, det: dict, n_joints: int, sum_mae: float | None = None, kind: str = "predictor") -> dict:
+    """One display row of a detection table from a detection result."""
+    row = {"detector": name, "kind": kind}
+    if det.get("status") != "ok":
+        row["note"] = f"failed: {det.get('failure', '?')}"
+        return row
+    a, imp, sus = det["all"], det["impulse"], det["sustained"]
+    row.update({"sum MAE [Nm]": _fmt(sum_mae, 2), "delay median [ms]": _fmt(a["delay_median_ms"]),
+                "delay p90 [ms]": _fmt(a["delay_p90_ms"]), "missed [%]": _fmt(a["missed_pct"]),
+                "missed impulse [%]": _fmt(imp["missed_pct"]), "missed push [%]": _fmt(sus["missed_pct"]),
+                "push coverage [%]": _fmt(sus["coverage_pct"]), "false alarms/h": _fmt(det["false_alarms_per_h"], 1),
+                "thresholds": det["thresholds"]["method"]})
+    for j in range(n_joints):
+        row[f"min J{j + 1} [Nm]"] = _fmt(det["smallest_reliable_nm"][j], 1)
+    row["note"] = ""
+    return row
+
+
+def push_row(name: str, det: dict | None, kind: str) -> dict:
+    row = {"detector": name, "kind": kind}
+    if det is None or det.get("status", "ok") != "ok" or "per_episode" not in det:
+        row["note"] = "failed: " + str((det or {}).get("failure", "no result"))
+        return row
+    row.update({"detected": f"{det['detected']}/{det['n']}", "delay median [ms]": _fmt(det["delay_median_ms"]),
+                "delay p90 [ms]": _fmt(det["delay_p90_ms"]), "false alarms": str(det["false_alarms"]),
+                "free time [s]": _fmt(det["free_hours"] * 3600.0, 1), "note": ""})
+    return row
+
+
+def _write(df, stem: Path, caption: str) -> list[str]:
+    from benchmark import tables as tables_mod
+    from benchmark.store import atomic_write_text
+
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(stem.with_suffix(".csv"), df.to_csv(index=False))
+    atomic_write_text(stem.with_suffix(".md"), f"**{caption}**\n\n" + tables_mod.to_markdown(df))
+    return [str(stem.with_suffix(".csv")), str(stem.with_suffix(".md"))]
+
+
+def detection_stage(runner, results: dict) -> dict:
+    """Tables per split and task (predictors, observer, oracle), the UR10e push table; the results.json entry."""
+    import pandas as pd
+
+    cfg = runner.cfg
+    dc = detection_config(cfg)
+    label = runner.dataset.label
+    tdir = runner.out / "tables"
+    s0 = float(cfg["twin"]["noise_scale"])
+    seed0 = cfg["seeds"][0]
+    recs = [r for r in results.get("records", []) if r.get("group") == "main" and r.get("seed") == seed0
+            and r.get("noise_scale") == s0 and r.get("window") == cfg["window"]]
+    missing = [f"{r['split']}/{r['task']}/{r['predictor']}" for r in recs
+               if "detection" not in r and r.get("status") != "failed"]
+    rate = float(dc["false_alarms_per_h"])
+    out: dict = {"label": label, "simulated": bool(runner.dataset.simulated), "config": dc, "splits": {},
+                 "tables": [], "missing": missing, "false_alarms_per_h": rate}
+    push_rows: list[dict] = []
+    push_results: dict = {}
+    for split in runner.dataset.split_names(cfg):
+        data = split_data(runner, split, s0)
+        n = data.test.y.shape[1]
+        obs = observer_detection(runner, split, s0) if dc["observer"]["enabled"] else None
+        orc = oracle_detection(runner, split, s0)
+        inj = data.injection
+        sd: dict = {"contacts": [c.to_dict() for c in inj.contacts], "scale_nm": inj.scale_nm.tolist(),
+                    "n_replicas": inj.n_replicas, "n_dropped": inj.n_dropped, "rate_hz": data.rate_hz,
+                    "guard_samples": data.guard, "grace_samples": data.grace, "merge_samples": data.merge,
+                    "val_hours": data.val.rows.hours, "test_free_hours": float(np.count_nonzero(data.free))
+                    / data.rate_hz / 3600.0, "observer": obs, "oracle": orc, "tasks": {}}
+        if obs is not None and obs.get("status") == "ok" and "ur10e_pushes" in obs:
+            push_results.setdefault(split, {})["observer"] = obs["ur10e_pushes"]
+            push_rows.append({**push_row("momentum observer", obs["ur10e_pushes"], "reference"), "split": split})
+        for task in cfg["tasks"]:
+            mine = sorted((r for r in recs if r["split"] == split and r["task"] == task and "detection" in r),
+                          key=lambda r: r["predictor"])
+            rows = []
+            rocs, traces = {}, {}
+            for r in mine:
+                det = r["detection"]
+                mae = (r.get("metrics") or {}).get("all", {}).get("sum_mae")
+                rows.append(table_row(r["predictor"], det, n, mae))
+                if det.get("status") == "ok":
+                    rocs[r["predictor"]] = det["roc"]
+                    traces[r["predictor"]] = det["traces"]
+                    if "ur10e_pushes" in det:
+                        push_results.setdefault(split, {}).setdefault(task, {})[r["predictor"]] = det["ur10e_pushes"]
+                        push_rows.append({**push_row(r["predictor"], det["ur10e_pushes"], task), "split": split})
+            for name, det, kind in (("momentum observer", obs, "reference"), ("oracle (noise-free torque)", orc,
+                                                                               "reference")):
+                if det is not None:
+                    rows.append(table_row(name, det, n, None, kind))
+                    if det.get("status") == "ok":
+                        rocs[name] = det["roc"]
+                        traces[name] = det["traces"]
+            if not rows:
+                continue
+            df = pd.DataFrame(rows).fillna("")
+            caption = (f"Collision detection, {split}, {task.replace('_', ' ')} task, thresholds for {rate:g} false "
+                       f"alarm(s)/h set on the contact-free validation clips ({sd['val_hours'] * 60:.1f} min); "
+                       f"{len(inj.contacts)} injected contacts, {sd['test_free_hours'] * 60:.1f} min contact-free "
+                       "test time; delays over detected contacts; min Jj = smallest torque from which every contact "
+                       f"on joint j is detected — {label}")
+            stem = tdir / f"detection_{split}_{task}"
+            files = _write(df, stem, caption)
+            out["tables"].append({"split": split, "task": task, "csv": str(stem.with_suffix(".csv").relative_to(
+                runner.out)), "caption": caption, "files": files})
+            sd["tasks"][task] = {"rows": rows, "roc": rocs, "traces": traces, "caption": caption}
+        out["splits"][split] = sd
+    standalone = ur10e_observer_detection(runner)
+    if standalone is not None:
+        push_results["standalone_observer"] = standalone
+        push_rows.append({**push_row("momentum observer (UR10e model)", standalone, "reference"),
+                          "split": "UR10e excitation runs"})
+    if push_rows:
+        df = pd.DataFrame(push_rows).fillna("")
+        plabel = label if _push_source(runner) is not None else "MEASURED data (UR10e)"
+        caption = ("Detection of the labelled UR10e push episodes (collision/ recordings, labels: "
+                   "benchmark.detection.labels), thresholds as in the contact tables; delay from the labelled onset; "
+                   f"false alarms outside the episodes — {plabel}")
+        stem = tdir / "detection_ur10e_pushes"
+        files = _write(df, stem, caption)
+        labels = None
+        src = runner.__dict__.get("_detection_pushes") or {}
+        if src:
+            labels = next(iter(src.values())).labels
+        elif standalone is not None:
+            labels = standalone.get("labels")
+        out["ur10e"] = {"rows": push_rows, "results": push_results, "caption": caption, "label": plabel,
+                        "labels": labels, "csv": str(stem.with_suffix(".csv").relative_to(runner.out)),
+                        "files": files}
+    return _clean(out)
