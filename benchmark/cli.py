@@ -15,7 +15,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "model": ("benchmark.model_report", "cli_main", "CURA6 model summary, regressor and base-parameter report"),
     "twin": ("benchmark.data.twin", "cli_main", "generate (or reuse) the CURA6 twin and print its per-split summary"),
     "ur10e": ("benchmark.data.ur10e", "cli_main", "load the UR10e set and print its summary and input defects"),
-    "excitation": ("identification.excitation", "cli_main", "optimise a Fourier excitation trajectory (IPOPT)"),
+    "excitation": ("benchmark.excitation_cli", "cli_main", "optimise a Fourier excitation trajectory (IPOPT)"),
     "bless": ("benchmark.regression", "cli_main", "rewrite the metric regression references (quick profile)"),
     "identify": ("benchmark.identify_cli", "cli_main", "identify any serial arm (URDF + clip files), validate, "
                  "write the URDF"),

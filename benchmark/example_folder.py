@@ -177,12 +177,14 @@ def generate(out: str | Path, seed: int = 0, robot_source: str = "auto") -> Path
         shutil.copyfile(src, urdf)
         locks: dict[str, float] | None = dict(PANDA_LOCKS)
         robot_desc = "Franka Emika Panda (example-robot-data's panda.urdf as published, fingers locked)"
+        short = "Franka Emika Panda"
         nominal = from_urdf(urdf, lock_joints=locks, name="panda")
     else:
         urdf = out / "arm7.urdf"
         builtin_arm().to_urdf(urdf)
         locks = None
         robot_desc = "a 7-joint arm built in code (benchmark.example_folder.builtin_arm)"
+        short = "7-joint arm built in code"
         nominal = from_urdf(urdf, name="arm7")
     truth = perturbed_robot(nominal, seed=seed)
     rng = np.random.default_rng([seed, 2024])
@@ -196,7 +198,7 @@ def generate(out: str | Path, seed: int = 0, robot_source: str = "auto") -> Path
     manifest = {
         "format": 1,
         "name": out.resolve().name,
-        "label": f"{nominal.name} arm simulated with Pinocchio",
+        "label": f"{short}, simulated with Pinocchio",
         "description": (f"Example folder dataset (benchmark.example_folder, seed {seed}): {robot_desc}; truth = "
                         "the URDF's inertias perturbed (masses +-15 %, COM +-2 cm, inertias +-25 %) + viscous/"
                         "Coulomb friction + the clip's load at the flange; Gaussian torque and velocity noise."),

@@ -328,8 +328,9 @@ def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_sca
     ranked), then failed ones (FAILED with the reason in ``note``), then the references: ``noise_floor`` (metrics
     dict of measured vs noise-free torque on the same samples) and, with ``with_paper``, the paper's published
     values (real CURA6 data; forecast task, same number of joints only). ``n_joints``: from the metrics when None.
-    ``default_filter``: the table's acceleration filter (the most common one when None). ``df.attrs["best"]`` maps a column to the row index of its best converged value (bold in Markdown and
-    LaTeX); :func:`table_notes` gives the footnotes.
+    ``default_filter``: the table's acceleration filter (the most common one when None). ``df.attrs["best"]`` maps
+    a column to the row index of its best ranked value (bold in Markdown and LaTeX); :func:`table_notes` gives the
+    footnotes.
     """
     if agg.empty:
         return pd.DataFrame()

@@ -111,6 +111,14 @@ class Predictor:
             setattr(self, k, v)
         return self
 
+    def clone(self) -> Predictor:
+        """A new, unfitted predictor with the same hyperparameters (and registry name)."""
+        import copy
+
+        obj = type(self)(**{k: copy.deepcopy(v) if k != "robot" else v for k, v in self.get_params().items()})
+        obj.name = self.name
+        return obj
+
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items() if k != "robot")
         return f"{type(self).__name__}({args})"

@@ -70,7 +70,7 @@ class McLSTMNet(nn.Module):
 class LSTMPredictor(NetworkPredictor):
     """Plain LSTM (``layers`` x ``hidden``), Linear to n torques."""
 
-    def __init__(self, hidden: int = 64, layers: int = 2, **kwargs) -> None:
+    def __init__(self, *, hidden: int = 64, layers: int = 2, **kwargs) -> None:
         super().__init__(**kwargs)
         self.hidden = hidden
         self.layers = layers
@@ -82,7 +82,7 @@ class LSTMPredictor(NetworkPredictor):
 class McLSTMPredictor(NetworkPredictor):
     """Multi-channel LSTM after ref. [14]: one LSTM (``hidden`` units) per joint, dense head (``dense`` units)."""
 
-    def __init__(self, hidden: int = 32, dense: int = 64, **kwargs) -> None:
+    def __init__(self, *, hidden: int = 32, dense: int = 64, **kwargs) -> None:
         super().__init__(**kwargs)
         self.hidden = hidden
         self.dense = dense
@@ -94,7 +94,7 @@ class McLSTMPredictor(NetworkPredictor):
 class CNNLSTMPredictor(NetworkPredictor):
     """CNN-LSTM after ref. [14]: causal Conv1d(F -> ``conv_channels``, ``conv_kernel``) + ReLU, LSTM, Linear."""
 
-    def __init__(self, conv_channels: int = 64, conv_kernel: int = 3, hidden: int = 64, layers: int = 1,
+    def __init__(self, *, conv_channels: int = 64, conv_kernel: int = 3, hidden: int = 64, layers: int = 1,
                  **kwargs) -> None:
         super().__init__(**kwargs)
         self.conv_channels = conv_channels

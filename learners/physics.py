@@ -93,7 +93,7 @@ class ClassicalPredictor(_PhysicsMixin, Predictor):
     ``friction``: ``"none" | "viscous_coulomb" | "cubic" | "stribeck"``; ``identify_kwargs``: passed on to
     :func:`identification.identify.identify` (e.g. ``regularization``, ``prior``)."""
 
-    def __init__(self, method: str = "lmi", friction: str = "viscous_coulomb", robot=None,
+    def __init__(self, *, method: str = "lmi", friction: str = "viscous_coulomb", robot=None,
                  identify_kwargs: dict | None = None, max_samples: int | None = None, seed: int = 0) -> None:
         self.method = method
         self.friction = friction
@@ -143,7 +143,7 @@ class HybridPredictor(_PhysicsMixin, CNNTCNPredictor):
     (``method``, ``friction``, ``robot``, ``identify_kwargs``, ``max_samples``); network and training options as
     :class:`learners.tcn.CNNTCNPredictor`. The physics model is identified on the training windows only."""
 
-    def __init__(self, method: str = "lmi", friction: str = "viscous_coulomb", robot=None,
+    def __init__(self, *, method: str = "lmi", friction: str = "viscous_coulomb", robot=None,
                  identify_kwargs: dict | None = None, max_samples: int | None = None, **kwargs) -> None:
         super().__init__(**kwargs)
         self.method = method

@@ -188,7 +188,7 @@ class TCNPredictor(NetworkPredictor):
     ``channels``: width of every block. Training options: see :class:`learners.train.NetworkPredictor`.
     """
 
-    def __init__(self, channels: int = 64, kernel_size: int = 3, dilations: Sequence[int] = (1, 2, 4, 8),
+    def __init__(self, *, channels: int = 64, kernel_size: int = 3, dilations: Sequence[int] = (1, 2, 4, 8),
                  dropout: float = 0.2, **kwargs) -> None:
         super().__init__(**kwargs)
         self.channels = channels
@@ -204,7 +204,7 @@ class TCNPredictor(NetworkPredictor):
 class CNNTCNPredictor(NetworkPredictor):
     """CNN-TCN as the paper's Fig. 4: causal Conv1d(F -> 64, kernel 3) + ReLU, the TCN, Linear to n torques."""
 
-    def __init__(self, conv_channels: int = 64, conv_kernel: int = 3, channels: int = 64, kernel_size: int = 3,
+    def __init__(self, *, conv_channels: int = 64, conv_kernel: int = 3, channels: int = 64, kernel_size: int = 3,
                  dilations: Sequence[int] = (1, 2, 4, 8), dropout: float = 0.2, **kwargs) -> None:
         super().__init__(**kwargs)
         self.conv_channels = conv_channels
@@ -227,7 +227,7 @@ class JointwiseCNNTCNPredictor(NetworkPredictor):
     Adam equals training each on its own with the same batches (early stopping is common to all).
     """
 
-    def __init__(self, conv_channels: int = 32, conv_kernel: int = 2, channels: int = 32, kernel_size: int = 2,
+    def __init__(self, *, conv_channels: int = 32, conv_kernel: int = 2, channels: int = 32, kernel_size: int = 2,
                  dilations: Sequence[int] = (1, 2, 4), dropout: float = 0.2, **kwargs) -> None:
         super().__init__(**kwargs)
         self.conv_channels = conv_channels

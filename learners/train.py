@@ -305,7 +305,7 @@ class NetworkPredictor(Predictor):
     Subclasses implement ``_build_module(n_features, n_joints) -> nn.Module`` taking ``(B, F, W)``.
     """
 
-    def __init__(self, target: str = "absolute", lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
+    def __init__(self, *, target: str = "absolute", lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
                  patience: int = DEFAULT_PATIENCE, lr_schedule: str = "plateau", weight_decay: float = 0.0,
                  max_train_windows: int | None = None, val_fraction: float = 0.2, seed: int = 0,
                  n_threads: int | None = None, progress: bool = True, fast: bool = True,

@@ -9,12 +9,12 @@ import matplotlib.figure
 import numpy as np
 import pytest
 
+from benchmark.excitation_cli import cli_main, plot_result
 from identification.base import base_parameters
 from identification.excitation import (
     ExcitationResult,
     FourierTrajectory,
     _criterion_function,
-    cli_main,
     condition_number,
     grid_margin,
     limit_check,
@@ -152,7 +152,7 @@ def test_json_round_trip_and_plot(result, robot, tmp_path):
     assert loaded.cond == result.cond and loaded.starts == result.starts
     np.testing.assert_array_equal(loaded.trajectory.to_vector(), result.trajectory.to_vector())
     assert json.loads(path.read_text())["criterion"] == "cond"
-    fig = result.plot(tmp_path / "exc.png", robot=robot)
+    fig = plot_result(result, tmp_path / "exc.png", robot=robot)
     assert isinstance(fig, matplotlib.figure.Figure) and len(fig.axes) == 3
     assert f"{result.cond:.3g}" in fig._suptitle.get_text()
     assert (tmp_path / "exc.png").stat().st_size > 1000

@@ -54,7 +54,7 @@ def test_example_folder_runs_the_whole_benchmark(example, tmp_path, capsys):
     assert cli_main(argv) == 0
     res = json.loads((out / "results.json").read_text())
     assert res["run"]["simulated"] is True and res["dataset"]["simulated"] is True
-    assert res["run"]["label"].startswith("SIMULATED data") and "panda" in res["run"]["label"]
+    assert res["run"]["label"].startswith("SIMULATED data") and "Panda" in res["run"]["label"]
     # every split x task has a table with the 7 joints of the Panda (fingers locked) and no 8th
     for split in ("all_loads", "slow_to_fast"):
         for task in ("forecast", "inverse_dynamics"):
@@ -120,6 +120,14 @@ def test_manifest_settings_splits_and_noise_free_torque(example):
     # the data id moves with the files
     _, again = ds.load(cfg, 1.0, logs.append)
     assert again == data_id
+
+
+def test_builtin_arm_example_without_example_robot_data(tmp_path):
+    folder = generate(tmp_path / "builtin", seed=1, robot_source="builtin")
+    ds = FolderDataset(folder)
+    assert (folder / "arm7.urdf").is_file() and ds.robot().n == 7 and ds.robot().locked_joints == ()
+    splits, _ = ds.load(cfg_for(folder), 1.0, lambda s: None)
+    assert splits["all_loads"].test[0].tau.shape[1] == 7
 
 
 def test_cutoff_defaults_to_the_config(example, tmp_path):

@@ -193,7 +193,7 @@ def test_headline_never_marks_a_not_converged_or_failed_row(report):
     assert cells["mc_lstm"].endswith(tables_mod.NOT_CONVERGED_MARK)  # lowest error, not converged: not starred
     assert cells["cnn_tcn"] == "FAILED"
     starred = [name for name, c in cells.items() if c.endswith("*")]
-    assert len(starred) == 1 and starred[0] not in ("mc_lstm", "cnn_tcn")
+    assert len(starred) == 1 and starred[0] not in ("mc_lstm", "cnn_tcn") and "[" not in starred[0]
     assert "tcn [zero-phase]" in cells
 
 

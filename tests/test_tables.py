@@ -122,6 +122,13 @@ def test_rows_with_another_filter_are_labelled(records):
     df = T.paper_table(agg, SPLIT, TASK, 16, 1.0, default_filter="causal", with_paper=False)
     assert "tcn [zero-phase]" in set(df["predictor"]) and "tcn" in set(df["predictor"])
     assert any("[zero-phase]" in n and "causal" in n for n in T.table_notes(df))
+    zp_row = df.set_index("predictor").loc["tcn [zero-phase]"]
+    assert zp_row["rank"] == "-" and zp_row["note"] == "other filter: not ranked"  # look-ahead: other information
+    assert int(df.index[df["predictor"] == "tcn [zero-phase]"][0]) not in df.attrs["best"].values()
+    both = T.paper_table(agg, SPLIT, TASK, 16, 1.0, default_filter="causal", with_paper=False,
+                         rank_other_filters=True)
+    assert both.set_index("predictor").loc["tcn [zero-phase]", "rank"] != "-"
+    assert T.best_row(agg, SPLIT, TASK, filter="zero_phase")["predictor"] == "tcn"
     zp = T.paper_table(agg, SPLIT, TASK, 16, 1.0, default_filter="zero_phase", with_paper=False)
     assert "persistence [causal]" in set(zp["predictor"]) and "tcn [zero-phase]" not in set(zp["predictor"])
 

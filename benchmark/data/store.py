@@ -32,9 +32,10 @@ MANIFEST = "manifest.json"
 
 
 def default_cache_dir() -> Path:
-    """``$TORQUEBENCH_CACHE`` or ``<repo>/.cache``."""
-    env = os.environ.get("TORQUEBENCH_CACHE")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / ".cache"
+    """``$TORQUEBENCH_CACHE`` or ``<repo>/.cache`` (the one definition: :func:`identification._fast.cache_dir`)."""
+    from identification._fast import cache_dir
+
+    return cache_dir()
 
 
 def config_hash(config: dict) -> str:

@@ -48,37 +48,25 @@ def noise_floor(clips: Sequence[Clip]) -> np.ndarray:
 
 
 def fit_classical(train: Sequence[Clip], robot=None, step: int = 4):
-    """OLS on base parameters (+ viscous, Coulomb) over ``train``; returns ``predict(clip) -> tau [Nm]``.
+    """OLS on base parameters (+ viscous, Coulomb, offset) over ``train``; returns ``predict(clip) -> tau [Nm]``.
 
     Acceleration: zero-phase 2 Hz preprocessing (offline identification may look ahead); every ``step``-th
-    training sample; clips are accumulated through their QR factors (memory independent of the data size).
+    training sample; the least squares are :func:`identification.identify.identify`'s (the one solver).
     ``robot`` defaults to the nominal CURA6 without payload (the payload is unknown to the model).
     """
     from benchmark.data.preprocess import prepare
-    from identification.base import base_parameters
-    from identification.regressor import torque_regressor
+    from identification.identify import identify
     from identification.robot import cura6
 
     robot = robot or cura6()
-    fr = ("fv", "fc")
-    bp = base_parameters(robot, friction=fr)
-
-    def rows(c: Clip, stp: int) -> tuple[np.ndarray, np.ndarray]:
-        p = prepare(c, filter="zero_phase")
-        sl = slice(0, None, stp)
-        return bp.reduce(torque_regressor(robot, p.q[sl], p.qd[sl], p.qdd[sl], friction=fr)), p.tau[sl]
-
-    rs, bs = [], []
-    for c in train:
-        y, tau = rows(c, step)
-        q_, r_ = np.linalg.qr(y.reshape(-1, y.shape[-1]))
-        rs.append(r_)
-        bs.append(q_.T @ tau.reshape(-1))
-    theta, *_ = np.linalg.lstsq(np.concatenate(rs), np.concatenate(bs), rcond=None)
+    preps = [prepare(c, filter="zero_phase") for c in train]
+    sl = slice(0, None, step)
+    cat = lambda name: np.concatenate([getattr(p, name)[sl] for p in preps])  # noqa: E731
+    model = identify(robot, cat("q"), cat("qd"), cat("qdd"), cat("tau"), method="ols", friction="viscous_coulomb")
 
     def predict(c: Clip) -> np.ndarray:
-        y, _ = rows(c, 1)
-        return y @ theta
+        p = prepare(c, filter="zero_phase")
+        return model.predict(p.q, p.qd, p.qdd)
 
     return predict
 

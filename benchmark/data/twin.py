@@ -68,6 +68,7 @@ import pinocchio as pin
 
 from benchmark.data.schema import Clip, ClipMeta
 from benchmark.data.splits import SETS
+from benchmark.data.ur10e import UR10E_DRIVE_GAINS
 from identification.robot import CURA6_GEAR_RATIO, Payload, RobotModel, cura6
 
 GENERATOR = "torquebench.cura6_twin"
@@ -75,8 +76,7 @@ VERSION = "1.0"
 
 #: UR10e at-rest torque noise [Nm] and its drive gains [Nm/A]: the calibration source of the current noise
 UR10E_REST_NOISE_NM = np.array([0.46, 0.41, 0.20, 0.13, 0.13, 0.13])
-UR10E_GAINS = np.array([10.0, 10.6956, 8.4566, 9.0029, 9.4800, 10.1232])
-UR10E_REST_NOISE_A = UR10E_REST_NOISE_NM / UR10E_GAINS
+UR10E_REST_NOISE_A = UR10E_REST_NOISE_NM / UR10E_DRIVE_GAINS
 NOISE_STD_NM = UR10E_REST_NOISE_A * (np.array([0.19, 0.19, 0.19, 0.11, 0.11, 0.11]) * CURA6_GEAR_RATIO)
 
 #: the paper's implied maximum operating torque per set (MAE / error%, Tables III, IV, V) [Nm]

@@ -268,7 +268,7 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
         label = f"{origin} ({name})"
     else:
         other = "MEASURED data" if simulated else "SIMULATED data"
-        if label.upper().startswith(other):
+        if label.upper().startswith(other.upper()):
             raise ck.error("label", f"= {label!r} contradicts 'simulated' = {str(simulated).lower()}")
         if not label.startswith(origin):
             label = f"{origin} ({label})"

@@ -17,9 +17,14 @@ is events per hour of contact-free recording (moving and resting samples alike) 
      level whose event count is ``<= floor(R H / n)`` (bisection on the sorted values);
    * *extrapolated* otherwise (a 1/h rate is not observable in minutes of data): peaks over threshold. Exceedance
      clusters of ``|r_j - m_j|`` above a base level ``u`` (the 95 %, 90 %, 80 % or 50 % quantile, the first with at
-     least ``min_clusters`` clusters) occur at ``lambda_u`` per hour; their peaks' excesses are fitted by a generalised
-     Pareto distribution (``scipy.stats.genpareto``, location 0, shape ``xi`` clipped to [-0.3, 0.5]), so the rate of
-     events above ``c > u`` is ``lambda_u (1 + xi (c - u) / sigma)^(-1 / xi)``, solved for ``R / n``;
+     least ``min_clusters`` clusters) occur at ``lambda_u`` per hour; their peaks' excesses over ``u`` are taken
+     exponential with their mean ``sigma`` (``tail="exponential"``, the default: the generalised Pareto tail with
+     shape 0), so the rate of events above ``c > u`` is ``lambda_u exp(-(c - u) / sigma)`` and
+     ``c = u + sigma ln(lambda_u / (R / n))``. ``tail="gpd"`` fits the shape ``xi`` too (``scipy.stats.genpareto``,
+     location 0, ``xi`` clipped to [0, 0.5]) and solves ``lambda_u (1 + xi (c - u) / sigma)^(-1 / xi) = R / n``.
+     The exponential tail is the default because the extrapolation spans three to four decades of rate: a shape
+     fitted on a few dozen clusters (standard error ~0.2) moves the 1/h level by a factor of ten, and a bounded tail
+     (``xi < 0``) fitted on minutes of data is no evidence of a bound;
 
 2. when the data hold at least ``min_events`` events of the *combined* rate (``R H >= min_events``), one common factor
    ``s`` on all ``c_j`` is then bisected so that the alarm events of all joints together number ``<= floor(R H)`` with
@@ -47,7 +52,7 @@ from benchmark.detection.contacts import Contact
 
 #: base-level quantiles tried for the peaks-over-threshold fit, in this order
 POT_QUANTILES = (0.95, 0.9, 0.8, 0.5)
-XI_RANGE = (-0.3, 0.5)
+XI_RANGE = (0.0, 0.5)
 
 
 @dataclass(frozen=True)
@@ -186,7 +191,8 @@ def _clusters(a: np.ndarray, rows: Rows, merge: int, u: float) -> np.ndarray:
     return np.asarray(peaks)
 
 
-def _extrapolated_level(a: np.ndarray, rows: Rows, merge: int, rate_per_h: float, min_clusters: int) -> float:
+def _extrapolated_level(a: np.ndarray, rows: Rows, merge: int, rate_per_h: float, min_clusters: int,
+                        tail: str = "exponential") -> float:
     """Peaks-over-threshold level with ``rate_per_h`` events per hour (module docstring)."""
     import scipy.stats
 
@@ -202,10 +208,15 @@ def _extrapolated_level(a: np.ndarray, rows: Rows, merge: int, rate_per_h: float
         return float(a.max()) * 1.5 if a.size else 0.0
     if lam_u <= rate_per_h:
         return u
-    xi, _, sigma = scipy.stats.genpareto.fit(exc, floc=0.0)
-    if not (np.isfinite(xi) and np.isfinite(sigma) and sigma > 0):
+    if tail == "gpd":
+        xi, _, sigma = scipy.stats.genpareto.fit(exc, floc=0.0)
+        if not (np.isfinite(xi) and np.isfinite(sigma) and sigma > 0):
+            xi, sigma = 0.0, float(np.mean(exc))
+        xi = float(np.clip(xi, *XI_RANGE))
+    elif tail == "exponential":
         xi, sigma = 0.0, float(np.mean(exc))
-    xi = float(np.clip(xi, *XI_RANGE))
+    else:
+        raise ValueError(f"tail must be 'exponential' or 'gpd', got {tail!r}")
     ratio = lam_u / rate_per_h
     if abs(xi) < 1e-6:
         return u + sigma * math.log(ratio)
@@ -213,12 +224,14 @@ def _extrapolated_level(a: np.ndarray, rows: Rows, merge: int, rate_per_h: float
 
 
 def set_thresholds(r: np.ndarray, rows: Rows, rate_per_h: float, *, smoothing: int = 1, merge: int = 1,
-                   min_events: int = 5, min_clusters: int = 20, smoothed: bool = False) -> Thresholds:
+                   min_events: int = 5, min_clusters: int = 20, smoothed: bool = False,
+                   tail: str = "exponential") -> Thresholds:
     """Thresholds for ``rate_per_h`` false alarms per hour on contact-free residuals ``r`` (B, n) [Nm] (module doc).
 
     ``smoothing`` [samples]: the causal moving average applied first (skipped when ``smoothed``); ``merge``
     [samples]: the event merge gap; ``min_events``: the smallest expected event count read off the data directly;
-    ``min_clusters``: clusters wanted above the base level of the tail fit.
+    ``min_clusters``: clusters wanted above the base level of the tail fit; ``tail``: ``"exponential"`` or
+    ``"gpd"`` (module docstring).
     """
     if not rate_per_h > 0:
         raise ValueError(f"false-alarm rate must be > 0 per hour, got {rate_per_h}")
@@ -235,7 +248,7 @@ def set_thresholds(r: np.ndarray, rows: Rows, rate_per_h: float, *, smoothing: i
             c[j] = _empirical_level(a[:, j], rows, merge, int(math.floor(per_joint * hours)))
             methods.append("empirical")
         else:
-            c[j] = _extrapolated_level(a[:, j], rows, merge, per_joint, min_clusters)
+            c[j] = _extrapolated_level(a[:, j], rows, merge, per_joint, min_clusters, tail)
             methods.append("extrapolated")
     if rate_per_h * hours >= min_events:
         target = int(math.floor(rate_per_h * hours))
@@ -357,7 +370,7 @@ def score(r: np.ndarray, rows: Rows, contacts: Sequence[Contact], free: np.ndarr
 
 def roc(r_val: np.ndarray, rows_val: Rows, r_test: np.ndarray, rows_test: Rows, contacts: Sequence[Contact],
         free: np.ndarray, rates: Sequence[float], *, smoothing: int, merge: int, grace: int,
-        min_events: int = 5) -> dict:
+        min_events: int = 5, tail: str = "exponential") -> dict:
     """Detection rate [%] and measured false alarms per hour on the test set, for thresholds set on the
     contact-free validation residuals at each configured rate in ``rates`` [1/h]."""
     xv = smooth(r_val, rows_val, smoothing)
@@ -366,7 +379,7 @@ def roc(r_val: np.ndarray, rows_val: Rows, r_test: np.ndarray, rows_test: Rows, 
                  "detection_pct_impulse": [], "detection_pct_sustained": []}
     for rate in rates:
         th = set_thresholds(xv, rows_val, float(rate), smoothing=smoothing, merge=merge, min_events=min_events,
-                            smoothed=True)
+                            smoothed=True, tail=tail)
         s = score(xt, rows_test, contacts, free, th, grace, smoothed=True)
         out["rate_per_h"].append(float(rate))
         out["false_alarms_per_h"].append(s["false_alarms_per_h"])

@@ -63,6 +63,7 @@ DEFAULTS: dict = {
     "grace_s": 0.25,  # a contact counts as detected up to this long after its end [s]
     "guard_s": 1.0,  # samples after a contact excluded from the false-alarm count [s] (at least W_max + smoothing)
     "min_events": 5,  # thresholds are read off the data when it holds this many events, else extrapolated
+    "tail": "exponential",  # tail model of the extrapolation: "exponential" or "gpd" (benchmark.detection.detector)
     "roc_false_alarms_per_h": [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0],
     "trace_pre_s": 1.0,  # residual trace around a contact: before its onset [s]
     "trace_post_s": 1.0,  # and after its end [s]
@@ -262,7 +263,6 @@ def score_pushes(r: np.ndarray, pd: PushData, th, merge: int, pre_s: float, post
 
     x = smooth(r, pd.rows, th.smoothing)
     al = alarms(x, th).any(axis=1)
-    t = np.concatenate([pd.clips[int(c)].t[int(s)] for c, s in zip(pd.rows.clip[:1], pd.rows.sample[:1])])
     t = np.array([pd.clips[int(c)].t[int(s)] for c, s in zip(pd.rows.clip, pd.rows.sample)])
     fname = np.array([pd.files[int(c)] for c in pd.rows.clip])
     outside = np.ones(len(t), dtype=bool)
@@ -328,13 +328,13 @@ def evaluate_residuals(data: SplitData, r_val: np.ndarray, r_test: np.ndarray, d
     and (with ``r_push``) the UR10e pushes. Residuals [Nm] on the rows of ``data.val`` / ``data.test``."""
     m = int(dc["smoothing_samples"])
     th = set_thresholds(r_val, data.val.rows, float(dc["false_alarms_per_h"]), smoothing=m, merge=data.merge,
-                        min_events=int(dc["min_events"]))
+                        min_events=int(dc["min_events"]), tail=dc["tail"])
     xt = smooth(r_test, data.test.rows, m)
     res = score(xt, data.test.rows, data.injection.contacts, data.free, th, data.grace, smoothed=True)
     res["thresholds"] = th.to_dict()
     res["roc"] = roc(r_val, data.val.rows, r_test, data.test.rows, data.injection.contacts, data.free,
                      dc["roc_false_alarms_per_h"], smoothing=m, merge=data.merge, grace=data.grace,
-                     min_events=int(dc["min_events"]))
+                     min_events=int(dc["min_events"]), tail=dc["tail"])
     res["traces"] = _traces(xt, data, th, dc)
     res["residual_rms_val_nm"] = np.sqrt(np.mean((r_val - np.median(r_val, axis=0)) ** 2, axis=0)).tolist()
     if r_push is not None and data.pushes is not None:
@@ -483,7 +483,7 @@ def ur10e_observer_detection(runner) -> dict | None:
         r_val = _observer_residual(dyn, val.clips, val.rows, g)
         merge = max(int(round(dc["merge_s"] * rate)), 1)
         th = set_thresholds(r_val, val.rows, float(dc["false_alarms_per_h"]), smoothing=int(dc["smoothing_samples"]),
-                            merge=merge, min_events=int(dc["min_events"]))
+                            merge=merge, min_events=int(dc["min_events"]), tail=dc["tail"])
         r_push = _observer_residual(dyn, pd.clips, pd.rows, g)
         res = score_pushes(r_push, pd, th, merge, dc["ur10e_pushes"]["pre_s"], dc["ur10e_pushes"]["post_s"])
         res["thresholds"] = th.to_dict()

@@ -40,12 +40,15 @@ def write_summary(runner, results: dict) -> list[str]:
     main = agg[(agg.window == cfg["window"]) & (agg.noise_scale == float(cfg["twin"]["noise_scale"]))]
     for split in main.split.unique():
         for task in cfg["tasks"]:
-            sel = main[(main.split == split) & (main.task == task)].sort_values("sum_mae")
-            if sel.empty:
+            both = main[(main.split == split) & (main.task == task)].sort_values("sum_mae")
+            if both.empty:
                 continue
+            default = cfg["accel_filter"][task]
+            sel = both[both["filter"] == default] if "filter" in both else both
+            look_ahead = both[both["filter"] != default] if "filter" in both else both.iloc[:0]
             ok = sel[sel.status == "ok"]
             nc = sel[sel.status == "not_converged"]
-            text = f"{split}, {task}"
+            text = f"{split}, {task} ({default} filter)"
             if len(ok):
                 best = ok.iloc[0]
                 text += f": best converged {_fmt_row(best)}"
@@ -83,6 +86,9 @@ def write_summary(runner, results: dict) -> list[str]:
                                            + " < ".join(sorted(vals, key=vals.get))))
                 elif any((sel.predictor == p).any() for p in ORDER):
                     text += ". The paper's ordering is not assessed: not all four of its models converged"
+            if len(look_ahead):
+                text += (". With the paper's look-ahead (zero-phase) preprocessing, not ranked with the causal rows: "
+                         + ", ".join(f"{r.predictor} {r.sum_mae:.2f} Nm" for _, r in look_ahead.iterrows()))
             paras.append(text + ".")
     ns = cfg["noise_sweep"]
     if ns["enabled"] and len(runner.dataset.variants(cfg)) > 1:

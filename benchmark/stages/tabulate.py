@@ -51,20 +51,22 @@ def tables_stage(runner, results: dict) -> None:
         num, title = runner.dataset.split_title(split)
         for task in cfg["tasks"]:
             nf = results["noise_floor"].get(f"{split}@{s0:g}")
+            filt = cfg["accel_filter"][task]
             df = tables_mod.paper_table(agg, split, task, cfg["window"], s0, noise_floor=nf,
-                                        with_paper=runner.dataset.simulated and task == "forecast")
+                                        with_paper=runner.dataset.simulated and task == "forecast",
+                                        default_filter=filt)
             if df.empty:
                 continue
-            filt = cfg["accel_filter"][task]
             what = f"{title}, {task.replace('_', ' ')} task ({INFORMATION[task]}), window {cfg['window']}, " \
-                   f"{filt} acceleration filter (rows marked [zero-phase] use the paper's look-ahead filter)"
+                   f"{filt} acceleration filter (rows marked [zero-phase] use the paper's look-ahead filter and are not ranked)"
             caption = (f"Table {num}: " if num else "") + what + f" — {label}"
             stem = tdir / f"table_{num or split}_{task}"
             tables_mod.write_table(df, stem, caption)
             for subset in ("moving", "resting"):
                 sub = tables_mod.aggregate(main, subset=subset)
                 if len(sub):
-                    dfs = tables_mod.paper_table(sub, split, task, cfg["window"], s0, with_paper=False)
+                    dfs = tables_mod.paper_table(sub, split, task, cfg["window"], s0, with_paper=False,
+                                                 default_filter=filt)
                     tables_mod.write_table(dfs, tdir / f"table_{num or split}_{task}_{subset}",
                                            caption + f" — {subset} samples only")
             tabs.append({"csv": str(stem.with_suffix(".csv").relative_to(runner.out)), "caption": caption,
