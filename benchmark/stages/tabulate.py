@@ -57,8 +57,9 @@ def tables_stage(runner, results: dict) -> None:
                                         default_filter=filt)
             if df.empty:
                 continue
-            what = f"{title}, {task.replace('_', ' ')} task ({INFORMATION[task]}), window {cfg['window']}, " \
-                   f"{filt} acceleration filter (rows marked [zero-phase] use the paper's look-ahead filter and are not ranked)"
+            what = (f"{title}, {task.replace('_', ' ')} task ({INFORMATION[task]}), window {cfg['window']}, "
+                    f"{filt} acceleration filter (rows marked [zero-phase] use the paper's look-ahead filter and "
+                    "are not ranked)")
             caption = (f"Table {num}: " if num else "") + what + f" — {label}"
             stem = tdir / f"table_{num or split}_{task}"
             tables_mod.write_table(df, stem, caption)
