@@ -174,7 +174,9 @@ def validate(cfg: dict) -> None:
         ds = datasets.get(cfg["dataset"])
     except ValueError as exc:
         raise ConfigError(f"config key 'dataset': {exc}") from exc
-    _choice("executor", cfg["executor"], ("serial", "local"))
+    _choice("executor", cfg["executor"], ("serial", "local", "ray"))
+    if not isinstance(cfg["ray"]["address"], str):
+        raise _bad("ray.address", cfg["ray"]["address"], "a string: '' (a local Ray instance), 'auto' or host:port")
     _list("tasks", cfg["tasks"], TASKS)
     _list("seeds", cfg["seeds"])
     for s in cfg["seeds"]:
@@ -233,19 +235,13 @@ def validate(cfg: dict) -> None:
     _int("split_options.n_train", so["n_train"], 2)
     _int("split_options.n_test", so["n_test"], 1)
     _choice("split_options.val_by", so["val_by"], ("clip", "block"))
-    splits = ds.split_names(cfg) if ds.name != "twin" else None
-    if ds.name == "twin":
-        from benchmark.data.splits import SETS
-
-        _list("splits", cfg["splits"], list(SETS))
-        splits = cfg["splits"]
     for kind in ("window_sweep", "noise_sweep"):
         sw = cfg[kind]
         _bool(f"{kind}.enabled", sw["enabled"])
         if not sw["enabled"]:
             continue
-        if sw["split"] not in splits and ds.name == "twin":
-            raise _bad(f"{kind}.split", sw["split"], f"one of the run's splits {splits}")
+        # the split of a sweep is checked by the dataset (a profile's twin split name may stand for another
+        # dataset's default split)
         _choice(f"{kind}.task", sw["task"], cfg["tasks"])
         _list(f"{kind}.predictors", sw["predictors"], list(REGISTRY))
         bad = [n for n in sw["predictors"] if sw["task"] not in TASKS_OF[n]]

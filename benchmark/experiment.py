@@ -12,10 +12,10 @@ source code the unit runs. A rerun reuses every record that is whole and belongs
 edited one is named, discarded and recomputed), so an interrupted benchmark resumes from what it finished. Failed
 units are never cached and never results: they are reported, the other units go on, and the run exits non-zero.
 
-Executors (``--executor``, config key ``executor``): ``serial`` (one process) or ``local`` (default: a process pool,
-one worker per CPU, one torch thread per worker). Workers only compute; the driver alone writes the unit files. A
-worker that dies mid-unit (e.g. killed) gets its unit retried once, then marked failed. Per-unit numbers do not
-depend on the executor: every unit trains with ``training.n_threads`` threads (1 by default) whichever runs it.
+Executors (``--executor``, config key ``executor``; :mod:`benchmark.executors`): ``serial``, ``local`` (default: a
+process pool, one worker per CPU) or ``ray`` (a Ray cluster). Workers only compute; the driver alone writes the unit
+files, so a run started on one executor resumes on another. A worker that dies mid-unit gets its unit retried once,
+then marked failed. Per-unit numbers do not depend on the executor.
 
 Honesty rules enforced here: within one (split, task, window, noise scale) every predictor is scored on the same
 test windows; targets of all windows start at the same sample of each clip (the longest window of the sweep), so
@@ -37,11 +37,11 @@ from tqdm import tqdm
 
 from benchmark import cache as cache_mod
 from benchmark import config as config_mod
+from benchmark.executors import EXECUTORS
 from benchmark.stages.windows import max_window
 from benchmark.store import REPO_ROOT, atomic_write_json
 
 DEFAULT_OUT = REPO_ROOT / "reports" / "out"
-EXECUTORS = ("serial", "local")
 
 
 @dataclass(frozen=True)
@@ -125,28 +125,6 @@ def versions() -> str:
             f"casadi {casadi.__version__}, cvxpy {cvxpy.__version__}")
 
 
-# --- the executor's worker side ----------------------------------------------------------------------------------
-_RUNNER = None  # the runner a forked worker inherits
-
-
-def _worker_init() -> None:
-    import torch
-
-    torch.set_num_threads(1)
-    os.environ["OMP_NUM_THREADS"] = "1"
-
-
-def _work(unit: Unit) -> dict:
-    from benchmark.stages import units as units_stage
-    from benchmark.stages.windows import data_for
-
-    runner = _RUNNER
-    t0 = time.perf_counter()
-    rec = units_stage.run_unit(runner, unit, data_for(runner, unit))
-    rec["wall_s"] = time.perf_counter() - t0
-    return rec
-
-
 class Runner:
     """Runs the stages of one configuration into ``out_dir``."""
 
@@ -218,8 +196,15 @@ class Runner:
         bar.set_postfix_str(f"failed {self.n_failed}")
         return rec
 
+    def context(self):
+        from benchmark.executors import UnitContext
+
+        return UnitContext(cfg=self.cfg, dataset=self.dataset, splits=self.splits, data_ids=self.data_ids,
+                           trace_split=self.trace_split, _robot=self._robot)
+
     def run_units(self, units: list[Unit]) -> list[dict]:
-        global _RUNNER
+        from benchmark import executors
+
         records: dict[int, dict] = {}
         todo: list[int] = []
         for i, unit in enumerate(units):
@@ -234,66 +219,20 @@ class Runner:
                  f"({self.executor} executor)")
         bar = tqdm(total=len(units), initial=self.n_cached, desc="units", unit="unit", file=sys.stderr,
                    dynamic_ncols=True)
+        ctx = self.context()
+        if self.executor == "serial" or (self.executor == "local" and len(todo) <= 1):
+            it = executors.run_serial(ctx, units, todo, on_start=lambda i: bar.set_description_str(
+                units[i].label()[:60]))
+        elif self.executor == "local":
+            it = executors.run_local(ctx, units, todo, self.workers, self.log)
+        else:
+            it = executors.run_ray(ctx, units, todo, self.cfg["ray"]["address"] or None, self.workers, self.log)
         try:
-            if self.executor == "serial" or len(todo) <= 1:
-                for i in todo:
-                    bar.set_description_str(units[i].label()[:60])
-                    _RUNNER = self
-                    records[i] = self._finish(units[i], _work(units[i]), bar)
-            else:
-                records.update(self._run_pool(units, todo, bar))
+            for i, rec in it:
+                records[i] = self._finish(units[i], rec, bar)
         finally:
             bar.close()
-            _RUNNER = None
         return [records[i] for i in range(len(units))]
-
-    def _run_pool(self, units: list[Unit], todo: list[int], bar) -> dict[int, dict]:
-        """A fork-based process pool; a dead worker's units are retried once, then failed."""
-        import multiprocessing as mp
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-        from concurrent.futures.process import BrokenProcessPool
-
-        global _RUNNER
-        _RUNNER = self
-        n = self.workers or max(1, min(len(todo), _available_cpus()))
-        attempts = dict.fromkeys(todo, 0)
-        out: dict[int, dict] = {}
-        pending = list(todo)
-        ctx = mp.get_context("fork")
-        while pending:
-            pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_worker_init)
-            futs = {}
-            try:
-                for i in pending:
-                    attempts[i] += 1
-                    futs[pool.submit(_work, units[i])] = i
-                broken: list[int] = []
-                left = set(futs)
-                while left:
-                    done, left = wait(left, return_when=FIRST_COMPLETED)
-                    for f in done:
-                        i = futs[f]
-                        try:
-                            out[i] = self._finish(units[i], f.result(), bar)
-                        except BrokenProcessPool:
-                            broken.append(i)
-                pending = []
-                for i in broken:
-                    if attempts[i] >= 2:
-                        rec = {**units[i].key(), "status": "failed", "simulated": self.simulated,
-                               "failure": "worker process died twice while running this unit (killed or crashed)"}
-                        out[i] = self._finish(units[i], rec, bar)
-                    else:
-                        self.log(f"worker died; retrying {units[i].label()}")
-                        pending.append(i)
-            except KeyboardInterrupt:
-                pool.shutdown(wait=False, cancel_futures=True)
-                for p in list(getattr(pool, "_processes", {}).values()):
-                    p.terminate()
-                raise
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
-        return out
 
     # --- the whole run -------------------------------------------------------------------------------------------
     def run(self) -> Path:
@@ -314,7 +253,7 @@ class Runner:
         self._stage("dataset", self._load_dataset)
         summ = self.dataset.summary(self)
         if summ:
-            results["twin_summary" if self.simulated else "dataset_summary"] = summ
+            results["dataset_summary"] = summ
         if self.cfg["excitation"]["enabled"]:
             results["excitation"] = self._stage("excitation", ident_stage.excitation_stage, self)
         if self.cfg["identification"]["enabled"]:
@@ -360,13 +299,6 @@ class Runner:
             self.splits[s], self.data_ids[s] = self.dataset.load(self.cfg, s, self.log)
 
 
-def _available_cpus() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
 def cli_main(argv: list[str] | None = None) -> int:
     from benchmark import datasets
 
@@ -380,7 +312,10 @@ def cli_main(argv: list[str] | None = None) -> int:
                     "(VALUE is JSON; a bare word is a string)")
     ap.add_argument("--out", default=None, help="output folder (default reports/out, reports/out/<dataset>)")
     ap.add_argument("--executor", default=None, choices=EXECUTORS, help="how units run (default: config 'executor')")
-    ap.add_argument("--workers", type=int, default=None, help="processes of the local executor (default: CPUs)")
+    ap.add_argument("--workers", type=int, default=None, help="processes of the local executor, CPUs of a local "
+                    "Ray instance (default: the CPUs)")
+    ap.add_argument("--ray-address", default=None, help="Ray cluster address ('auto' for a running cluster; "
+                    "default: config ray.address, else a local instance)")
     ap.add_argument("--device", default=None, choices=["cpu", "cuda", "auto"],
                     help="where networks train (default: config training.device, cpu)")
     ap.add_argument("--no-resume", action="store_true", help="recompute every unit even if cached")
@@ -390,6 +325,8 @@ def cli_main(argv: list[str] | None = None) -> int:
         overrides.insert(0, f"dataset={json_str(args.dataset)}")
     if args.executor:
         overrides.append(f"executor={json_str(args.executor)}")
+    if args.ray_address:
+        overrides.append(f"ray.address={json_str(args.ray_address)}")
     if args.device:
         overrides.append(f"training.device={json_str(args.device)}")
     try:
@@ -400,8 +337,9 @@ def cli_main(argv: list[str] | None = None) -> int:
     if args.out:
         out = Path(args.out)
     else:
-        name = cfg["dataset"] if cfg["dataset"] in datasets.names() else Path(cfg["dataset"]).name
-        out = DEFAULT_OUT if name == "twin" else DEFAULT_OUT / name
+        ds = datasets.get(cfg["dataset"])
+        out = DEFAULT_OUT if ds.default_output else DEFAULT_OUT / (
+            cfg["dataset"] if cfg["dataset"] in datasets.names() else Path(cfg["dataset"]).name)
     try:
         runner = Runner(cfg, out, resume=not args.no_resume, workers=args.workers)
         runner.run()

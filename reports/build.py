@@ -669,12 +669,12 @@ def _text_pages(title: str, text: str, label: str, size: float) -> list[plt.Figu
 
 def iter_pages(out_dir: Path, res: dict) -> Iterator[plt.Figure]:
     """Every page of the report, in order, as matplotlib figures (the caller saves and closes them)."""
-    simulated = is_simulated(res)
+    simulated = data_label(res) if is_simulated(res) else False  # figures stamp the run's own label
     label = data_label(res)
     yield from _headline(res, label)
     yield from _run_page(res, label)
     if "twin_summary" in res:
-        yield from _text_pages("Data: the CURA6 twin (SIMULATED)", res["twin_summary"], label, 6.5)
+        yield from _text_pages(f"Data: {label}", res["twin_summary"], label, 6.5)
     if "dataset_summary" in res:
         yield from _text_pages(f"Data: {label}", res["dataset_summary"], label, 6.5)
     yield from _table_pages(res, out_dir, label)

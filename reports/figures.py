@@ -74,9 +74,10 @@ def fit_text(text: str, width_in: float, size: float, weight: str = "normal") ->
     return "\n".join(wrap_text(text, width_in * 72.0, size, "sans-serif", weight))
 
 
-def _stamp(fig: plt.Figure, simulated: bool) -> None:
+def _stamp(fig: plt.Figure, simulated: bool | str) -> None:
+    """Stamp the data's origin on a figure of simulated data (``simulated``: True or the run's own label)."""
     if simulated:
-        fig.text(0.99, 0.005, SIM_NOTE, ha="right", va="bottom", fontsize=7, color="firebrick")
+        fig.text(0.99, 0.005, simulated if isinstance(simulated, str) else SIM_NOTE, ha="right", va="bottom", fontsize=7, color="firebrick")
 
 
 def _in_sweep(r: dict, sw: dict) -> bool:

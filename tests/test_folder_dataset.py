@@ -196,6 +196,7 @@ def test_qdd_columns_are_used_instead_of_differentiating(example, tmp_path):
             df[f"qdd{j}"] = 0.125 * j  # recognisable values, nothing a filter would give
         df.to_csv(p, index=False)
     ds = FolderDataset(folder)
+    assert ds.describe()["qdd_given"] == ["train_s20_l0p0", "ident_a"]  # known before loading (results.json)
     logs: list[str] = []
     splits, _ = ds.load(cfg_for(folder), 1.0, logs.append)
     assert any("qdd columns given in 2 clip(s)" in s for s in logs)

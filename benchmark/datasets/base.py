@@ -32,6 +32,10 @@ class Dataset:
     simulated: ClassVar[bool] = False
     #: the config section holding this dataset's own settings (None: none)
     config_section: ClassVar[str | None] = None
+    #: the tables carry the paper's published CURA6 values as reference rows (the paper's own arm only)
+    paper_reference: ClassVar[bool] = False
+    #: results go to ``reports/out`` itself (the embedded default) rather than ``reports/out/<dataset>``
+    default_output: ClassVar[bool] = False
 
     @property
     def label(self) -> str:

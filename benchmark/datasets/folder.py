@@ -400,6 +400,23 @@ def describe_part(part: tuple[str, ...] | Rule) -> str:
     return part.describe() if isinstance(part, Rule) else f"clips {', '.join(part)}"
 
 
+def _column_names(path: Path) -> list[str]:
+    """Column names of a clip file from its header line (CSV) or schema (Parquet), without reading the data; []
+    when unreadable (the loader reports that file properly)."""
+    try:
+        if path.suffix.lower() in (".parquet", ".pq"):
+            import pyarrow.parquet as pq
+
+            return list(pq.read_schema(path).names)
+        with open(path, encoding="utf-8-sig", errors="replace") as fh:
+            for line in fh:
+                if line.strip():
+                    return [x.strip() for x in line.split(",")]
+    except Exception:  # noqa: BLE001 - a look-ahead only; load() raises the real error
+        return []
+    return []
+
+
 def _file_digest(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -430,9 +447,11 @@ class FolderDataset(Dataset):
 
     def describe(self) -> dict[str, Any]:
         m = self.manifest
+        qdd = list(self._qdd_given) if self._clips is not None else [
+            c.name for c in m.clips if "qdd1" in _column_names(m.root / c.file)]
         return {"name": self.name, "dataset": m.name, "simulated": self.simulated, "label": self.label,
                 "path": str(self.root), "manifest": str(self.manifest_path), "rate_hz": m.rate_hz,
-                "qdd_given": list(self._qdd_given)}
+                "qdd_given": qdd}
 
     # --- the protocol ------------------------------------------------------------------------------------------
     def robot(self, cfg: dict | None = None):
@@ -442,7 +461,7 @@ class FolderDataset(Dataset):
 
             m = self.manifest
             try:
-                robot = from_urdf(m.urdf, name=m.robot_name or m.name, base_link=m.base_link, tip_link=m.tip_link,
+                robot = from_urdf(m.urdf, name=m.robot_name, base_link=m.base_link, tip_link=m.tip_link,
                                   lock_joints=m.lock_joints, remove_bodies=m.remove_bodies, package_dirs=[m.root])
             except (ValueError, FileNotFoundError) as exc:
                 raise ManifestError(f"{m.file}: key 'robot': {exc}") from exc

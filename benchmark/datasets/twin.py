@@ -18,6 +18,8 @@ class TwinDataset(Dataset):
     name = "twin"
     simulated = True
     config_section = "twin"
+    paper_reference = True
+    default_output = True
 
     @property
     def label(self) -> str:
@@ -42,8 +44,17 @@ class TwinDataset(Dataset):
             raise ConfigError(f"twin.overrides {over}: {exc}") from exc
 
     def check_config(self, cfg: dict) -> None:
+        from benchmark.data.splits import SETS
         from benchmark.data.twin import TwinConfig
 
+        splits = cfg["splits"]
+        if not isinstance(splits, list) or not splits or any(x not in SETS for x in splits):
+            raise ConfigError(f"config key 'splits' = {splits!r}: expected a non-empty JSON list of "
+                              f"{', '.join(SETS)}")
+        for kind in ("window_sweep", "noise_sweep"):
+            if cfg[kind]["enabled"] and cfg[kind]["split"] not in splits:
+                raise ConfigError(f"config key '{kind}.split' = {cfg[kind]['split']!r}: expected one of the run's "
+                                  f"splits {splits}")
         tc = self.twin_config(cfg)
         defaults = TwinConfig()
         for k, v in cfg["twin"]["overrides"].items():

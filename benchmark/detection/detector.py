@@ -16,8 +16,10 @@ is events per hour of contact-free recording (moving and resting samples alike) 
    * *empirical* when the data hold at least ``min_events`` such events (``R H / n >= min_events``): the smallest
      level whose event count is ``<= floor(R H / n)`` (bisection on the sorted values);
    * *extrapolated* otherwise (a 1/h rate is not observable in minutes of data): peaks over threshold. Exceedance
-     clusters of ``|r_j - m_j|`` above a base level ``u`` (the 95 %, 90 %, 80 % or 50 % quantile, the first with at
-     least ``min_clusters`` clusters) occur at ``lambda_u`` per hour; their peaks' excesses over ``u`` are taken
+     runs of ``|r_j - m_j|`` above a base level ``u`` (the 99, 98, 95, 90, 80 or 50 % quantile, the first with at
+     least ``min_clusters`` runs; a run is a stretch of consecutive exceedances, so unmerged: the fitted rate is
+     that of runs, at least that of merged events, which makes the threshold conservative) occur at ``lambda_u`` per
+     hour; their peaks' excesses over ``u`` are taken
      exponential with their mean ``sigma`` (``tail="exponential"``, the default: the generalised Pareto tail with
      shape 0), so the rate of events above ``c > u`` is ``lambda_u exp(-(c - u) / sigma)`` and
      ``c = u + sigma ln(lambda_u / (R / n))``. ``tail="gpd"`` fits the shape ``xi`` too (``scipy.stats.genpareto``,
@@ -38,6 +40,11 @@ alarm sample - ``start`` [ms]; coverage = share of the contact's samples in alar
 onset has a small coverage); ``joint_ok``: the contact's own joint is among the alarming ones at the detection sample.
 The smallest detected torque per joint is the smallest ``|torque|`` of the joint's detected contacts; the smallest
 *reliable* one is the smallest level from which on every contact of that joint (that level and all above) is detected.
+
+**ROC** (:func:`roc`): the thresholds for the configured rate, times factors (a geometric sweep, 0.1 to 10 by
+default): per factor the detection rate and the false alarms per hour *measured* on the contact-free test rows. Both
+axes are measured on the test set, so the ROC does not depend on how well the validation data predicted the test
+set's false-alarm rate; the validation only fixes the thresholds' per-joint proportions.
 """
 
 from __future__ import annotations
@@ -51,7 +58,7 @@ import numpy as np
 from benchmark.detection.contacts import Contact
 
 #: base-level quantiles tried for the peaks-over-threshold fit, in this order
-POT_QUANTILES = (0.95, 0.9, 0.8, 0.5)
+POT_QUANTILES = (0.99, 0.98, 0.95, 0.9, 0.8, 0.5)
 XI_RANGE = (0.0, 0.5)
 
 
@@ -191,21 +198,25 @@ def _clusters(a: np.ndarray, rows: Rows, merge: int, u: float) -> np.ndarray:
     return np.asarray(peaks)
 
 
-def _extrapolated_level(a: np.ndarray, rows: Rows, merge: int, rate_per_h: float, min_clusters: int,
+def _extrapolated_level(a: np.ndarray, rows: Rows, rate_per_h: float, min_clusters: int,
                         tail: str = "exponential") -> float:
     """Peaks-over-threshold level with ``rate_per_h`` events per hour (module docstring)."""
     import scipy.stats
 
     hours = rows.hours
+    best: tuple[float, np.ndarray] | None = None
     for q in POT_QUANTILES:
         u = float(np.quantile(a, q))
-        peaks = _clusters(a, rows, merge, u)
+        peaks = _clusters(a, rows, 1, u)
+        if best is None or peaks.size > best[1].size:
+            best = (u, peaks)
         if peaks.size >= min_clusters:
             break
+    u, peaks = best
     lam_u = peaks.size / hours
     exc = peaks - u
-    if peaks.size < 3 or not np.any(exc > 0):
-        return float(a.max()) * 1.5 if a.size else 0.0
+    if peaks.size < 3 or not np.any(exc > 0):  # (near-)constant residual: nothing to fit
+        return float(a.max()) if a.size else 0.0
     if lam_u <= rate_per_h:
         return u
     if tail == "gpd":
@@ -248,7 +259,7 @@ def set_thresholds(r: np.ndarray, rows: Rows, rate_per_h: float, *, smoothing: i
             c[j] = _empirical_level(a[:, j], rows, merge, int(math.floor(per_joint * hours)))
             methods.append("empirical")
         else:
-            c[j] = _extrapolated_level(a[:, j], rows, merge, per_joint, min_clusters, tail)
+            c[j] = _extrapolated_level(a[:, j], rows, per_joint, min_clusters, tail)
             methods.append("extrapolated")
     if rate_per_h * hours >= min_events:
         target = int(math.floor(rate_per_h * hours))
@@ -369,20 +380,22 @@ def score(r: np.ndarray, rows: Rows, contacts: Sequence[Contact], free: np.ndarr
 
 
 def roc(r_val: np.ndarray, rows_val: Rows, r_test: np.ndarray, rows_test: Rows, contacts: Sequence[Contact],
-        free: np.ndarray, rates: Sequence[float], *, smoothing: int, merge: int, grace: int,
-        min_events: int = 5, tail: str = "exponential") -> dict:
-    """Detection rate [%] and measured false alarms per hour on the test set, for thresholds set on the
-    contact-free validation residuals at each configured rate in ``rates`` [1/h]."""
-    xv = smooth(r_val, rows_val, smoothing)
-    xt = smooth(r_test, rows_test, smoothing)
-    out: dict = {"rate_per_h": [], "false_alarms_per_h": [], "detection_pct": [], "delay_median_ms": [],
-                 "detection_pct_impulse": [], "detection_pct_sustained": []}
-    for rate in rates:
-        th = set_thresholds(xv, rows_val, float(rate), smoothing=smoothing, merge=merge, min_events=min_events,
-                            smoothed=True, tail=tail)
-        s = score(xt, rows_test, contacts, free, th, grace, smoothed=True)
-        out["rate_per_h"].append(float(rate))
+        free: np.ndarray, th: Thresholds, factors: Sequence[float], *, grace: int) -> dict:
+    """The ROC over a threshold sweep: the per-joint thresholds ``th`` (set on the validation residuals) times each
+    factor in ``factors``; per factor the detection rate [%] and the false alarms per hour measured on the test set's
+    contact-free rows (and, for reference, on the validation rows the thresholds came from)."""
+    xv = smooth(r_val, rows_val, th.smoothing)
+    xt = smooth(r_test, rows_test, th.smoothing)
+    out: dict = {"factor": [], "false_alarms_per_h": [], "val_false_alarms_per_h": [], "detection_pct": [],
+                 "delay_median_ms": [], "detection_pct_impulse": [], "detection_pct_sustained": []}
+    for f in factors:
+        t = Thresholds(c=th.c * float(f), m=th.m, rate_per_h=float("nan"), method=th.method, hours=th.hours,
+                       events_on_set=-1, smoothing=th.smoothing, merge=th.merge)
+        s = score(xt, rows_test, contacts, free, t, grace, smoothed=True)
+        nv = count_events(np.any(alarms(xv, t), axis=1), rows_val, th.merge)
+        out["factor"].append(float(f))
         out["false_alarms_per_h"].append(s["false_alarms_per_h"])
+        out["val_false_alarms_per_h"].append(nv / rows_val.hours if rows_val.hours > 0 else float("nan"))
         out["detection_pct"].append(100.0 - s["all"]["missed_pct"])
         out["delay_median_ms"].append(s["all"]["delay_median_ms"])
         out["detection_pct_impulse"].append(100.0 - s["impulse"]["missed_pct"])

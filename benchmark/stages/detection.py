@@ -13,7 +13,7 @@ A torque model is worth what the contact detector built on it is worth. Per unit
   windowing, deterministic by ``detection.contacts.seed``; the same contacts for every predictor of a split): delay
   per contact [ms], missed contacts, false alarms per hour on the contact-free test samples, the smallest detected
   external torque per joint, and an ROC (detection rate vs measured false alarms per hour, thresholds set on the
-  validation residuals for each rate of ``detection.roc_false_alarms_per_h``).
+  validation residuals at the configured rate and scaled by the factors ``detection.roc_factors``).
 
 **The trap.** A forecast predictor reads the measured torque up to ``t``; with a contact that torque holds the
 contact, so the prediction follows it within a sample or two (persistence exactly: ``r(t+1) = tau(t+1) - tau(t)``,
@@ -64,7 +64,7 @@ DEFAULTS: dict = {
     "guard_s": 1.0,  # samples after a contact excluded from the false-alarm count [s] (at least W_max + smoothing)
     "min_events": 5,  # thresholds are read off the data when it holds this many events, else extrapolated
     "tail": "exponential",  # tail model of the extrapolation: "exponential" or "gpd" (benchmark.detection.detector)
-    "roc_false_alarms_per_h": [0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0],
+    "roc_factors": [0.1, 10.0, 25],  # ROC: thresholds x geomspace(lo, hi, n) factors around the configured ones
     "trace_pre_s": 1.0,  # residual trace around a contact: before its onset [s]
     "trace_post_s": 1.0,  # and after its end [s]
     "contacts": {"seed": 0, "kinds": ["impulse", "sustained"], "levels": [0.05, 0.1, 0.2, 0.4],
@@ -332,9 +332,9 @@ def evaluate_residuals(data: SplitData, r_val: np.ndarray, r_test: np.ndarray, d
     xt = smooth(r_test, data.test.rows, m)
     res = score(xt, data.test.rows, data.injection.contacts, data.free, th, data.grace, smoothed=True)
     res["thresholds"] = th.to_dict()
-    res["roc"] = roc(r_val, data.val.rows, r_test, data.test.rows, data.injection.contacts, data.free,
-                     dc["roc_false_alarms_per_h"], smoothing=m, merge=data.merge, grace=data.grace,
-                     min_events=int(dc["min_events"]), tail=dc["tail"])
+    lo, hi, npts = dc["roc_factors"]
+    res["roc"] = roc(r_val, data.val.rows, r_test, data.test.rows, data.injection.contacts, data.free, th,
+                     np.geomspace(float(lo), float(hi), int(npts)), grace=data.grace)
     res["traces"] = _traces(xt, data, th, dc)
     res["residual_rms_val_nm"] = np.sqrt(np.mean((r_val - np.median(r_val, axis=0)) ** 2, axis=0)).tolist()
     if r_push is not None and data.pushes is not None:
@@ -503,8 +503,20 @@ def _fmt(x, nd: int = 0) -> str:
     return f"{x:.{nd}f}"
 
 
-def table_row(name: str, det: dict, n_joints: int, sum_mae: float | None = None, kind: str = "predictor") -> dict:
-    """One display row of a detection table from a detection result."""
+def matched_point(roc_: dict, max_rate: float) -> tuple[float | None, float | None]:
+    """``(detection [%], delay median [ms])`` of the ROC point with the highest detection among those whose
+    *measured* test false-alarm rate is ``<= max_rate`` [1/h]; ``(None, None)`` when there is none."""
+    best = None
+    for fa, det, dl in zip(roc_["false_alarms_per_h"], roc_["detection_pct"], roc_["delay_median_ms"]):
+        if fa is not None and det is not None and fa <= max_rate + 1e-9 and (best is None or det > best[0]):
+            best = (det, dl)
+    return best if best is not None else (None, None)
+
+
+def table_row(name: str, det: dict, n_joints: int, sum_mae: float | None = None, kind: str = "predictor",
+              matched_rate: float | None = None, note: str = "") -> dict:
+    """One display row of a detection table from a detection result; ``matched_rate`` [1/h]: also the ROC point at
+    a measured test false-alarm rate of at most this (:func:`matched_point`)."""
     row = {"detector": name, "kind": kind}
     if det.get("status") != "ok":
         row["note"] = f"failed: {det.get('failure', '?')}"
@@ -515,9 +527,13 @@ def table_row(name: str, det: dict, n_joints: int, sum_mae: float | None = None,
                 "missed impulse [%]": _fmt(imp["missed_pct"]), "missed push [%]": _fmt(sus["missed_pct"]),
                 "push coverage [%]": _fmt(sus["coverage_pct"]), "false alarms/h": _fmt(det["false_alarms_per_h"], 1),
                 "thresholds": det["thresholds"]["method"]})
+    if matched_rate is not None:
+        d, dl = matched_point(det["roc"], matched_rate)
+        row[f"detected @ <= {matched_rate:.3g} FA/h measured [%]"] = _fmt(d)
+        row["its delay median [ms]"] = _fmt(dl)
     for j in range(n_joints):
         row[f"min J{j + 1} [Nm]"] = _fmt(det["smallest_reliable_nm"][j], 1)
-    row["note"] = ""
+    row["note"] = note
     return row
 
 
@@ -575,6 +591,8 @@ def detection_stage(runner, results: dict) -> dict:
         if obs is not None and obs.get("status") == "ok" and "ur10e_pushes" in obs:
             push_results.setdefault(split, {})["observer"] = obs["ur10e_pushes"]
             push_rows.append({**push_row("momentum observer", obs["ur10e_pushes"], "reference"), "split": split})
+        matched = max(rate, 1.0 / sd["test_free_hours"]) if sd["test_free_hours"] > 0 else rate
+        sd["matched_rate_per_h"] = matched
         for task in cfg["tasks"]:
             mine = sorted((r for r in recs if r["split"] == split and r["task"] == task and "detection" in r),
                           key=lambda r: r["predictor"])
@@ -583,7 +601,8 @@ def detection_stage(runner, results: dict) -> dict:
             for r in mine:
                 det = r["detection"]
                 mae = (r.get("metrics") or {}).get("all", {}).get("sum_mae")
-                rows.append(table_row(r["predictor"], det, n, mae))
+                note = "" if r.get("status", "ok") == "ok" else str(r.get("status")).replace("_", " ")
+                rows.append(table_row(r["predictor"], det, n, mae, matched_rate=matched, note=note))
                 if det.get("status") == "ok":
                     rocs[r["predictor"]] = det["roc"]
                     traces[r["predictor"]] = det["traces"]
@@ -593,7 +612,7 @@ def detection_stage(runner, results: dict) -> dict:
             for name, det, kind in (("momentum observer", obs, "reference"), ("oracle (noise-free torque)", orc,
                                                                                "reference")):
                 if det is not None:
-                    rows.append(table_row(name, det, n, None, kind))
+                    rows.append(table_row(name, det, n, None, kind, matched_rate=matched))
                     if det.get("status") == "ok":
                         rocs[name] = det["roc"]
                         traces[name] = det["traces"]
@@ -603,8 +622,10 @@ def detection_stage(runner, results: dict) -> dict:
             caption = (f"Collision detection, {split}, {task.replace('_', ' ')} task, thresholds for {rate:g} false "
                        f"alarm(s)/h set on the contact-free validation clips ({sd['val_hours'] * 60:.1f} min); "
                        f"{len(inj.contacts)} injected contacts, {sd['test_free_hours'] * 60:.1f} min contact-free "
-                       "test time; delays over detected contacts; min Jj = smallest torque from which every contact "
-                       f"on joint j is detected — {label}")
+                       f"test time; delays over detected contacts; 'detected @ <= {matched:.3g} FA/h measured': the "
+                       "best point of the ROC whose false-alarm rate measured on the test set is at most the target or "
+                       "one false alarm in the contact-free test time, whichever is larger (matched false alarms); "
+                       f"min Jj = smallest torque from which every contact on joint j is detected — {label}")
             stem = tdir / f"detection_{split}_{task}"
             files = _write(df, stem, caption)
             out["tables"].append({"split": split, "task": task, "csv": str(stem.with_suffix(".csv").relative_to(

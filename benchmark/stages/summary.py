@@ -24,8 +24,9 @@ def write_summary(runner, results: dict) -> list[str]:
 
     cfg = runner.cfg
     agg = pd.DataFrame(results.get("aggregate", []))
-    paras = [f"All figures are from {runner.dataset.label}; rows marked REAL CURA6 in the tables are the paper's "
-             "published values on other data and are not compared on equal samples. Rankings below are stated only "
+    ref = ("; rows marked REAL CURA6 in the tables are the paper's published values on other data and are not "
+           "compared on equal samples" if runner.dataset.paper_reference else "")
+    paras = [f"All figures are from {runner.dataset.label}{ref}. Rankings below are stated only "
              "between converged models scored on the same samples with the same information (one split and task); "
              "differences smaller than the spread over seeds are ties. Errors are sums over joints."]
     if agg.empty:

@@ -53,7 +53,7 @@ def tables_stage(runner, results: dict) -> None:
             nf = results["noise_floor"].get(f"{split}@{s0:g}")
             filt = cfg["accel_filter"][task]
             df = tables_mod.paper_table(agg, split, task, cfg["window"], s0, noise_floor=nf,
-                                        with_paper=runner.dataset.simulated and task == "forecast",
+                                        with_paper=runner.dataset.paper_reference and task == "forecast",
                                         default_filter=filt)
             if df.empty:
                 continue
