@@ -17,6 +17,10 @@ median over repeats of the ratio within the same repeat (the machine is shared a
 a/b >= 4 and c/b <= 3.
 
 Then, if the module ``learners.bench`` exists and has ``main()``, its benchmark runs in a separate section.
+
+``--only executors [--profile quick]`` runs a profile under the ``serial`` and the ``local`` executor back to back
+(fresh output folders, no cache) and prints both wall times and the speed-up (``make bench`` skips it: the paper
+profile takes most of an hour per executor).
 """
 
 from __future__ import annotations
@@ -202,9 +206,28 @@ def learners_section() -> None:
     main()
 
 
+def executors_section(profile: str) -> None:
+    import tempfile
+
+    from benchmark import config
+    from benchmark.experiment import Runner
+
+    print(f"== executors: profile {profile!r}, serial then local, back to back ==")
+    walls = {}
+    for ex in ("serial", "local"):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            Runner(config.load(profile), Path(tmp), resume=False, log=lambda *a: None, executor=ex).run()
+            walls[ex] = time.perf_counter() - t0
+        print(f"  {ex:<8} {walls[ex]:8.1f} s")
+    print(f"  local speed-up over serial: x{walls['serial'] / walls['local']:.2f} ({os.cpu_count()} CPUs)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmark.perf", description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=["regressor", "learners"], default=None, help="run one section only")
+    ap.add_argument("--only", choices=["regressor", "learners", "executors"], default=None,
+                    help="run one section only")
+    ap.add_argument("--profile", default="quick", help="profile of the executors section (default quick)")
     ap.add_argument("-n", "--samples", type=int, default=10000, help="random states per robot (default 10000)")
     ap.add_argument("--repeats", type=int, default=7, help="timed repeats per case (default 7)")
     args = ap.parse_args(argv)
@@ -214,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
         regressor_section(args.samples, args.repeats)
     if args.only in (None, "learners"):
         learners_section()
+    if args.only == "executors":
+        executors_section(args.profile)
     return 0
 
 

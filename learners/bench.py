@@ -8,7 +8,10 @@
    (:meth:`learners.tcn.TCNNet.forward_last`). The two alternate step by step on the same module.
    On a machine shared with other processes, multi-threaded timings are erratic (a thread that is descheduled
    stalls the others); ``--threads 1`` gives the stable figures.
-2. Single-window CNN-TCN inference latency on one thread: plain eager torch call, pruned eager call, TorchScript
+2. Busy machine: CNN-TCN training throughput with 1 and with all CPUs' threads, alone and beside one competing
+   CPU-bound process (a spinning loop), measured back to back; the ratio quiet/busy is the collapse a unit suffers
+   when the machine is shared (the benchmark's units train on 1 thread each for this reason).
+3. Single-window CNN-TCN inference latency on one thread: plain eager torch call, pruned eager call, TorchScript
    (frozen) and the NumPy runtime of :mod:`learners.export`, with the largest deviation from the plain call.
 """
 
@@ -61,6 +64,43 @@ def _train_throughput(module: torch.nn.Module, x: np.ndarray, y: torch.Tensor, s
     return rate[False], rate[True] if has_plain else None
 
 
+def _spin(stop) -> None:  # a CPU-bound competitor
+    x = 0
+    while not stop.is_set():
+        x = (x * 1103515245 + 12345) % 2147483648
+
+
+def busy_machine(x: np.ndarray, y: torch.Tensor, steps: int = 6, warmup: int = 2) -> dict[str, float]:
+    """CNN-TCN training windows/s, quiet and beside one spinning process, for 1 thread and for all CPUs."""
+    import multiprocessing as mp
+
+    out: dict[str, float] = {}
+    print("busy machine: CNN-TCN training [windows/s], quiet vs one competing CPU-bound process:")
+    for threads in sorted({1, available_cpus()}):
+        configure_threads(threads)
+        rates = {}
+        for busy in (False, True):
+            stop = mp.Event()
+            proc = mp.get_context("fork").Process(target=_spin, args=(stop,), daemon=True) if busy else None
+            if proc is not None:
+                proc.start()
+                time.sleep(0.3)
+            try:
+                torch.manual_seed(0)
+                rates[busy], _ = _train_throughput(CNNTCNPredictor()._build_module(24, 6), x, y, steps=steps,
+                                                   warmup=warmup)
+            finally:
+                if proc is not None:
+                    stop.set()
+                    proc.join(5)
+        ratio = rates[False] / rates[True]
+        out[f"busy_{threads}t_quiet"], out[f"busy_{threads}t_busy"], out[f"busy_{threads}t_ratio"] = (
+            rates[False], rates[True], ratio)
+        print(f"  {threads} thread(s): quiet {rates[False]:8.0f}   busy {rates[True]:8.0f}   collapse x{ratio:.2f}"
+              + ("   (target <= 2)" if threads == 1 else ""))
+    return out
+
+
 def _latency_us(f: Callable[[], object], repeat: int = 300, rounds: int = 7) -> tuple[float, float]:
     """(median, best) over ``rounds`` of the mean time per call [us]; the best is the least disturbed by other
     processes on a shared machine."""
@@ -109,6 +149,9 @@ def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> di
             print(f"  {name:12s} plain eager {plain:8.0f}   pruned (used by fit) {fast:8.0f}   x{fast / plain:.2f}")
         else:
             print(f"  {name:12s} {fast:8.0f}")
+
+    # --- quiet vs one competing process -------------------------------------------------------------------------
+    res.update(busy_machine(x, y, steps=max(2, steps // 2), warmup=warmup))
 
     # --- single-window latency on one core ----------------------------------------------------------------------
     torch.set_num_threads(1)

@@ -67,7 +67,10 @@ def test_injection_truth_is_exact(small_clips):
     _, test = small_clips
     spec = ContactSpec(seed=3, levels=(0.1, 0.3))
     inj = inject(test, spec, RATE, first=W_MAX + 24, guard=24)
-    assert inj.n_dropped == 0 and len(inj.contacts) == 6 * 2 * 2
+    combos = {(c.joint, c.kind, c.level) for c in inj.contacts}
+    assert inj.n_dropped == 0 and len(combos) == 6 * 2 * 2 and len(inj.contacts) >= len(combos)
+    one = inject(test, ContactSpec(seed=3, levels=(0.1, 0.3), fill=False), RATE, first=W_MAX + 24, guard=24)
+    assert len(one.contacts) == 24 and len({(c.joint, c.kind, c.level) for c in one.contacts}) == 24
     assert {c.kind for c in inj.contacts} == {"impulse", "sustained"}
     assert {c.phase for c in inj.contacts} == {"moving", "resting"}
     for k, clip in enumerate(inj.clips):

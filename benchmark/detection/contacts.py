@@ -18,14 +18,16 @@ Each contact acts on **one joint** (the smallest torque a detector sees on that 
   ``(i + 1) / n_ramp`` of the magnitude), held, and ramped down over the last ``n_ramp`` samples, as a hand push.
 
 Magnitudes: ``levels`` x the joint's largest ``|tau|`` over the evaluated samples of the contact-free clips (the
-scale the tables' Err % also uses), a random sign. Every combination joint x kind x level occurs ``repeats`` times, in
-a seeded random order; the onset phase alternates between *moving* and *resting* (the first sample of the wanted phase
-within ``search_s`` after the gap; where there is none, the contact starts anyway and its phase is what it found).
-Placement walks through the clips: a gap ``U(gap_s)``, the contact, a guard of ``guard`` samples after its end (where
-residuals may still carry it), then the next gap. Contacts start no earlier than ``first`` (the first evaluated sample
-plus the shortest gap) and end ``guard`` samples before the clip ends. When the clips are too short for every contact,
-further *replicas* (copies of the clips with their own placement) are used, up to ``max_replicas``; contacts that
-still do not fit are dropped and counted (:attr:`Injection.n_dropped`). Everything is deterministic by ``seed``.
+scale the tables' Err % also uses), a random sign. The contacts cycle through every combination joint x kind x level,
+each cycle in its own seeded random order; the onset phase alternates between *moving* and *resting* (the first sample
+of the wanted phase within ``search_s`` after the gap; where there is none, the contact starts anyway and its phase is
+what it found). Placement walks through the clips: a gap ``U(gap_s)``, the contact, a guard of ``guard`` samples after
+its end (where residuals may still carry it), then the next gap. Contacts start no earlier than ``first`` (the first
+evaluated sample plus the shortest gap) and end ``guard`` samples before the clip ends. At least ``repeats`` cycles
+are placed: when the clips are too short for them, further *replicas* (copies of the clips with their own placement)
+are used, up to ``max_replicas`` (contacts that still do not fit are counted in :attr:`Injection.n_dropped`); with
+``fill`` (default) placement goes on to the end of the last replica's clips, so every clip is used and long test sets
+get many cycles. Everything is deterministic by ``seed``.
 """
 
 from __future__ import annotations
@@ -53,7 +55,8 @@ class ContactSpec:
     ramp_s: float = 0.2  # s, linear ramp up and down of a push (>= 1 sample)
     gap_s: tuple[float, float] = (2.0, 5.0)  # s, uniform range of the contact-free gap before a contact
     search_s: float = 5.0  # s, how far after the gap the wanted onset phase is looked for
-    repeats: int = 1  # occurrences of every joint x kind x level combination
+    repeats: int = 1  # occurrences (at least) of every joint x kind x level combination
+    fill: bool = True  # go on placing contacts (further cycles of the combinations) to the end of the clips
     max_replicas: int = 8  # copies of the clips at most
 
     def __post_init__(self) -> None:
@@ -123,7 +126,7 @@ class Injection:
 
     @property
     def n_dropped(self) -> int:
-        return self.n_planned - len(self.contacts)
+        return max(0, self.n_planned - len(self.contacts))
 
 
 def contact_torque(contacts: list[Contact], clip: int, n_samples: int, n_joints: int) -> np.ndarray:
@@ -153,9 +156,14 @@ def inject(clips: list[Clip], spec: ContactSpec, rate_hz: float, first: int, gua
         raise ValueError("no clips to inject contacts into")
     n = clips[0].n_joints
     scale = joint_scale(clips, first) if scale_nm is None else np.asarray(scale_nm, float)
-    combos = [(j, kind, lv) for j in range(n) for kind in spec.kinds for lv in spec.levels] * spec.repeats
-    order = np.random.default_rng([spec.seed, 99]).permutation(len(combos))
-    todo = [combos[i] for i in order]
+    combos = [(j, kind, lv) for j in range(n) for kind in spec.kinds for lv in spec.levels]
+    minimum = len(combos) * spec.repeats
+
+    def combo(i: int) -> tuple[int, str, float]:
+        """The i-th contact to place: cycle ``i // len(combos)`` is its own seeded permutation of the combos."""
+        cyc, pos = divmod(i, len(combos))
+        return combos[int(np.random.default_rng([spec.seed, 99, cyc]).permutation(len(combos))[pos])]
+
     n_imp = max(1, int(round(spec.impulse_s * rate_hz)))
     n_ramp = max(1, int(round(spec.ramp_s * rate_hz)))
     search = max(1, int(round(spec.search_s * rate_hz)))
@@ -163,17 +171,17 @@ def inject(clips: list[Clip], spec: ContactSpec, rate_hz: float, first: int, gua
     contacts: list[Contact] = []
     out_clips: list[Clip] = []
     source: list[int] = []
-    k = 0  # next combination to place
+    k = 0  # contacts placed so far (= index of the next one)
     replica = 0
-    while k < len(todo) and replica < spec.max_replicas:
+    while replica < spec.max_replicas:
         for ci, clip in enumerate(clips):
             rng = np.random.default_rng([spec.seed, replica, ci])
             T = len(clip)
             idx = len(out_clips)
             cursor = first
             mine: list[Contact] = []
-            while k < len(todo):
-                j, kind, lv = todo[k]
+            while spec.fill or k < minimum:
+                j, kind, lv = combo(k)
                 want = PHASES[k % 2]
                 cursor += int(round(rng.uniform(*spec.gap_s) * rate_hz))
                 if kind == "impulse":
@@ -205,9 +213,10 @@ def inject(clips: list[Clip], spec: ContactSpec, rate_hz: float, first: int, gua
             out_clips.append(Clip(t=clip.t, q=clip.q, qd=clip.qd, meta=meta, current=current, tau=tau,
                                   extra={**clip.extra, "tau_ext": tau_ext}))
             source.append(ci)
-            if k >= len(todo):
+            if k >= minimum and not spec.fill:
                 break
         replica += 1
-    # the last replica ends with the clip that took the last contact (its later clips would add no contact)
-    return Injection(clips=out_clips, contacts=contacts, scale_nm=scale, n_replicas=replica, n_planned=len(todo),
+        if k >= minimum:
+            break
+    return Injection(clips=out_clips, contacts=contacts, scale_nm=scale, n_replicas=replica, n_planned=minimum,
                      source=source)

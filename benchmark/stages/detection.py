@@ -69,7 +69,7 @@ DEFAULTS: dict = {
     "trace_post_s": 1.0,  # and after its end [s]
     "contacts": {"seed": 0, "kinds": ["impulse", "sustained"], "levels": [0.05, 0.1, 0.2, 0.4],
                  "impulse_s": 0.08, "sustained_s": [1.0, 3.0], "ramp_s": 0.2, "gap_s": [2.0, 5.0],
-                 "search_s": 5.0, "repeats": 1, "max_replicas": 8},
+                 "search_s": 5.0, "repeats": 1, "fill": True, "max_replicas": 8},
     "observer": {"enabled": True, "gain_hz": 5.0, "method": "lmi", "friction": "viscous_coulomb",
                  "rotor_inertia": True},
     "ur10e_pushes": {"enabled": True, "pre_s": 0.5, "post_s": 1.0},
