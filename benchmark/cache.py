@@ -72,6 +72,8 @@ def load_checked(path: Path, key: dict, log=print) -> dict | None:
 #: what a unit of the benchmark runs: its code version covers all of these
 UNIT_SOURCES = ("learners", "identification", "benchmark/data", "benchmark/datasets", "benchmark/metrics.py",
                 "benchmark/stages/windows.py", "benchmark/stages/units.py")
+#: what the detection scores of a unit run (they are part of the main units' records when detection is enabled)
+DETECTION_SOURCES = ("benchmark/detection", "benchmark/stages/detection.py")
 
 
 @cache

@@ -272,6 +272,21 @@ def validate(cfg: dict) -> None:
     _bool("identification.enabled", idc["enabled"])
     _int("identification.periods", idc["periods"], 1)
     _num("identification.payload_kg", idc["payload_kg"], 0.0, strict_lo=True)
+    det = cfg["detection"]
+    _bool("detection.enabled", det["enabled"])
+    _num("detection.false_alarms_per_h", det["false_alarms_per_h"], 0.0, strict_lo=True)
+    _int("detection.smoothing_samples", det["smoothing_samples"], 1)
+    for k in ("merge_s", "grace_s", "guard_s", "trace_pre_s", "trace_post_s"):
+        _num(f"detection.{k}", det[k], 0.0)
+    _int("detection.min_events", det["min_events"], 1)
+    _choice("detection.tail", det["tail"], ("exponential", "gpd"))
+    _list("detection.contacts.kinds", det["contacts"]["kinds"], ("impulse", "sustained"))
+    _list("detection.contacts.levels", det["contacts"]["levels"])
+    for x in det["contacts"]["levels"]:
+        _num("detection.contacts.levels", x, 0.0, strict_lo=True)
+    _bool("detection.observer.enabled", det["observer"]["enabled"])
+    _num("detection.observer.gain_hz", det["observer"]["gain_hz"], 0.0, strict_lo=True)
+    _choice("detection.observer.method", det["observer"]["method"], ("ols", "wls", "lmi"))
     trc = cfg["traces"]
     _int("traces.samples", trc["samples"], 1)
     _list("traces.predictors", trc["predictors"], list(REGISTRY), nonempty=False)

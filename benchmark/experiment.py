@@ -174,12 +174,16 @@ class Runner:
     # --- units -----------------------------------------------------------------------------------------------------
     def unit_ident(self, unit: Unit) -> dict:
         """Everything that decides a unit's numbers (its cache key)."""
-        from benchmark.stages.units import predictor_options
+        from benchmark.stages.units import detection_applies, predictor_options
 
         training = {k: v for k, v in self.cfg["training"].items() if k != "progress"}
-        return {"unit": unit.key(), "training": training, "data": self.data_ids[unit.noise_scale],
-                "w_max": max_window(self.cfg), "cutoff_hz": self.dataset.cutoff_hz(self.cfg),
-                "code": self.code_version(), "options": predictor_options(self.cfg, unit.predictor)}
+        ident = {"unit": unit.key(), "training": training, "data": self.data_ids[unit.noise_scale],
+                 "w_max": max_window(self.cfg), "cutoff_hz": self.dataset.cutoff_hz(self.cfg),
+                 "code": self.code_version(), "options": predictor_options(self.cfg, unit.predictor)}
+        if detection_applies(self.cfg, unit):  # these records also hold the unit's detection scores
+            ident["detection"] = self.cfg["detection"]
+            ident["detection_code"] = self.code_version(cache_mod.DETECTION_SOURCES)
+        return ident
 
     def unit_path(self, unit: Unit) -> Path:
         return self.out / "units" / f"{config_mod.config_hash(self.unit_ident(unit))}.json"
@@ -264,6 +268,10 @@ class Runner:
         results["records"] = records
         results["noise_floor"] = tabulate.noise_floors(self)
         self._stage("tables", tabulate.tables_stage, self, results)
+        if self.cfg["detection"]["enabled"]:
+            from benchmark.stages import detection as detection_stage
+
+            results["detection"] = self._stage("detection", detection_stage.detection_stage, self, results)
         results["traces"] = self._stage("traces", tabulate.traces_stage, self, records)
         results["summary"] = summary_stage.write_summary(self, results)
         results["run"] = {

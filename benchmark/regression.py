@@ -99,6 +99,43 @@ def compare(reference: dict[str, dict], current: dict[str, dict]) -> list[str]:
     return failures
 
 
+DET_LEARNED_FRAC = 0.10  # learned detectors: detected contacts may move by this fraction of the contacts (min 2)
+
+
+def summarise_detection(records: list[dict]) -> dict[str, dict]:
+    """``row key -> {detected, n, false_alarms}`` of the detection stage (main units, first seed)."""
+    out = {}
+    for r in records:
+        d = r.get("detection")
+        if d and d.get("status") == "ok":
+            out[row_key(r)] = {"detected": int(d["all"]["detected"]), "n": int(d["all"]["n"]),
+                               "false_alarms": int(d["false_alarms"])}
+    return dict(sorted(out.items()))
+
+
+def compare_detection(reference: dict[str, dict], current: dict[str, dict], deterministic: set[str]) -> list[str]:
+    """Failures of the detection numbers: deterministic predictors exactly, learned ones within
+    ``max(2, DET_LEARNED_FRAC n)`` detected contacts and false alarms."""
+    failures = []
+    for key in sorted(set(reference) | set(current)):
+        if key not in current or key not in reference:
+            failures.append(f"{key}: detection {'missing from this run' if key not in current else 'has no reference'}")
+            continue
+        ref, cur = reference[key], current[key]
+        if cur["n"] != ref["n"]:
+            failures.append(f"{key}: {cur['n']} injected contacts, reference {ref['n']}")
+        tol = 0 if key in deterministic else max(2, int(DET_LEARNED_FRAC * ref["n"]))
+        for f in ("detected", "false_alarms"):
+            if abs(cur[f] - ref[f]) > tol:
+                failures.append(f"{key}: {f} {cur[f]} vs reference {ref[f]} (tolerance {tol})")
+    return failures
+
+
+def deterministic_rows(metrics: dict[str, dict]) -> set[str]:
+    """Rows whose seeds agree exactly (no seed dependence)."""
+    return {k for k, v in metrics.items() if v.get("n_seeds", 0) > 1 and v.get("sum_mae_std") == 0.0}
+
+
 def run_quick(out_dir: Path, log=print) -> list[dict]:
     """Run the quick profile into ``out_dir``; return its unit records."""
     from benchmark import config
@@ -115,11 +152,13 @@ def cli_main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(args.out) if args.out else Path(tmp)
-        summary = summarise(run_quick(out))
-    old = json.loads(REFERENCE.read_text())["metrics"] if REFERENCE.exists() else {}
-    for line in compare(old, summary) if old else []:
+        records = run_quick(out)
+    summary, detection = summarise(records), summarise_detection(records)
+    old = json.loads(REFERENCE.read_text()) if REFERENCE.exists() else {}
+    for line in compare(old.get("metrics", {}), summary) if old else []:
         print("changed:", line)
     REFERENCE.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(REFERENCE, {"profile": "quick", "note": __doc__.strip().splitlines()[0], "metrics": summary})
+    atomic_write_json(REFERENCE, {"profile": "quick", "note": __doc__.strip().splitlines()[0], "metrics": summary,
+                                  "detection": detection})
     print(f"wrote {REFERENCE} ({len(summary)} metric rows)")
     return 0

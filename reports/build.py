@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
+import tempfile
 import textwrap
 from collections import defaultdict
 from collections.abc import Callable, Iterator, Sequence
@@ -697,6 +699,10 @@ def iter_pages(out_dir: Path, res: dict) -> Iterator[plt.Figure]:
             yield figures.mae_comparison(agg_rows, cmp_["split"], cmp_["task"], cmp_["predictors"], simulated)
     for tr in res.get("traces", []):
         yield figures.traces(tr, tr["title"], simulated)
+    if res.get("detection"):
+        from reports import detection_figures
+
+        yield from detection_figures.iter_figures(res)
 
 
 def build(out_dir: Path, check_layout: bool = False,
@@ -709,7 +715,9 @@ def build(out_dir: Path, check_layout: bool = False,
     out_dir = Path(out_dir)
     res = json.loads((out_dir / "results.json").read_text())
     pdf_path = out_dir / "benchmark.pdf"
-    tmp = out_dir / ".benchmark.pdf.tmp"
+    fd, tmp_name = tempfile.mkstemp(dir=out_dir, prefix=".benchmark.pdf.", suffix=".tmp")  # unique per writer
+    os.close(fd)
+    tmp = Path(tmp_name)
     problems: list[str] = []
     with PdfPages(tmp) as pdf:
         for k, fig in enumerate(iter_pages(out_dir, res), start=1):
@@ -722,6 +730,7 @@ def build(out_dir: Path, check_layout: bool = False,
     if problems:
         tmp.unlink(missing_ok=True)
         raise ValueError("text runs off the page:\n" + "\n".join(problems))
+    os.chmod(tmp, 0o644)
     tmp.replace(pdf_path)
     return pdf_path
 

@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmark.detection.detector import MAX_ALARM_TIME_PCT  # noqa: E402
 from reports.figures import fit_text  # noqa: E402
 
 OBSERVER = "momentum observer"
@@ -62,7 +63,8 @@ def roc_figure(split: str, task: str, td: dict, sd: dict, det: dict) -> plt.Figu
     for name, roc in sorted(td["roc"].items(), key=lambda kv: (kv[0] in (OBSERVER, ORACLE), kv[0])):
         fa = np.array([_num(v) for v in roc["false_alarms_per_h"]])
         dr = np.array([_num(v) for v in roc["detection_pct"]])
-        ok = np.isfinite(fa) & np.isfinite(dr)
+        on = np.array([_num(v) for v in roc.get("alarm_time_pct", [0.0] * len(fa))])
+        ok = np.isfinite(fa) & np.isfinite(dr) & (on <= MAX_ALARM_TIME_PCT)
         order = np.argsort(fa[ok], kind="stable")
         x, y = fa[ok][order], np.maximum.accumulate(dr[ok][order])  # best detection at <= x measured alarms/h
         line = ax.step(x, y, where="post", label=name, **_style(name))[0]
@@ -71,7 +73,9 @@ def roc_figure(split: str, task: str, td: dict, sd: dict, det: dict) -> plt.Figu
     ax.axvline(target, color="tab:green", ls=":", lw=1, label=f"target {target:g}/h")
     if matched > target:
         ax.axvline(matched, color="tab:olive", ls=":", lw=1, label=f"1 alarm in test ({matched:.3g}/h)")
-    ax.set_xlabel("false alarms per hour, measured on contact-free test samples")
+    ax.set_xlabel("false alarms per hour, measured on contact-free test samples", fontsize=8)
+    fig.text(0.01, 0.005, f"ROC points with the alarm on for more than {MAX_ALARM_TIME_PCT:g} % of the contact-free "
+             "time are left out (merged events undercount there).", fontsize=6, va="bottom")
     ax.set_ylabel("contacts detected [%] (best at ≤ x; dots: sweep points)")
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
@@ -103,7 +107,7 @@ def roc_figure(split: str, task: str, td: dict, sd: dict, det: dict) -> plt.Figu
     if not xs:
         ax2.text(0.5, 0.5, "no scored predictor", transform=ax2.transAxes, ha="center", va="center")
     _label(fig, det.get("label", ""))
-    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     return fig
 
 

@@ -77,7 +77,8 @@ def fit_text(text: str, width_in: float, size: float, weight: str = "normal") ->
 def _stamp(fig: plt.Figure, simulated: bool | str) -> None:
     """Stamp the data's origin on a figure of simulated data (``simulated``: True or the run's own label)."""
     if simulated:
-        fig.text(0.99, 0.005, simulated if isinstance(simulated, str) else SIM_NOTE, ha="right", va="bottom", fontsize=7, color="firebrick")
+        note = simulated if isinstance(simulated, str) else SIM_NOTE
+        fig.text(0.99, 0.005, note, ha="right", va="bottom", fontsize=7, color="firebrick")
 
 
 def _in_sweep(r: dict, sw: dict) -> bool:

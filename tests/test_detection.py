@@ -188,6 +188,24 @@ def test_persistence_hides_sustained_pushes(runner):
     assert pers["sustained"]["missed_pct"] >= orc["sustained"]["missed_pct"]
 
 
+def test_evaluate_unit_runs_on_the_executors_unit_context(runner):
+    """Workers get a :class:`benchmark.executors.UnitContext`, not the runner: same numbers, and it pickles."""
+    import pickle
+
+    from benchmark.executors import UnitContext
+    from benchmark.experiment import Unit
+    from learners.registry import make
+
+    ctx = UnitContext(cfg=runner.cfg, dataset=runner.dataset, splits=runner.splits, data_ids={1.0: "tiny"},
+                      trace_split="tiny")
+    sp = runner.splits[1.0]["tiny"]
+    obj = make("persistence").fit(trimmed_windows(sp.train, 16, "forecast", "causal", W_MAX, 2.0))
+    unit = Unit("main", "tiny", "forecast", "persistence", 0, 16, 1.0, "causal")
+    a, b = det.evaluate_unit(ctx, unit, obj), det.evaluate_unit(runner, unit, obj)
+    assert a["status"] == "ok" and a["all"] == b["all"] and a["false_alarms"] == b["false_alarms"]
+    pickle.loads(pickle.dumps(ctx))
+
+
 def test_momentum_observer_on_exact_dynamics_detects_a_step():
     from identification.robot import cura6
 

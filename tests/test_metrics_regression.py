@@ -27,6 +27,15 @@ def test_metrics_match_references(quick_run):
     assert not failures, "metrics moved past their tolerance:\n" + "\n".join(failures)
 
 
+def test_detection_matches_references(quick_run):
+    _, records = quick_run
+    ref = json.loads(regression.REFERENCE.read_text())
+    det = regression.deterministic_rows(ref["metrics"])
+    failures = regression.compare_detection(ref["detection"], regression.summarise_detection(records), det)
+    assert not failures, "detection numbers moved:\n" + "\n".join(failures)
+    assert ref["detection"], "the quick profile scores its main units as contact detectors"
+
+
 def test_every_predictor_scored_on_the_same_samples_and_persistence_present(quick_run):
     _, records = quick_run
     assert all(r.get("status") != "failed" for r in records), [r.get("failure") for r in records]

@@ -44,7 +44,10 @@ The smallest detected torque per joint is the smallest ``|torque|`` of the joint
 **ROC** (:func:`roc`): the thresholds for the configured rate, times factors (a geometric sweep, 0.1 to 10 by
 default): per factor the detection rate and the false alarms per hour *measured* on the contact-free test rows. Both
 axes are measured on the test set, so the ROC does not depend on how well the validation data predicted the test
-set's false-alarm rate; the validation only fixes the thresholds' per-joint proportions.
+set's false-alarm rate; the validation only fixes the thresholds' per-joint proportions. ``alarm_time_pct`` is the
+share of contact-free test samples in alarm: far below the noise the alarm hardly stops, merged events undercount,
+and "detection" is the constant alarm; such points (alarm on > :data:`MAX_ALARM_TIME_PCT` % of the time) are left
+out of every matched comparison and figure.
 """
 
 from __future__ import annotations
@@ -60,6 +63,8 @@ from benchmark.detection.contacts import Contact
 #: base-level quantiles tried for the peaks-over-threshold fit, in this order
 POT_QUANTILES = (0.99, 0.98, 0.95, 0.9, 0.8, 0.5)
 XI_RANGE = (0.0, 0.5)
+#: ROC points whose alarm is on for more of the contact-free test time than this [%] are not operating points
+MAX_ALARM_TIME_PCT = 5.0
 
 
 @dataclass(frozen=True)
@@ -387,7 +392,9 @@ def roc(r_val: np.ndarray, rows_val: Rows, r_test: np.ndarray, rows_test: Rows, 
     xv = smooth(r_val, rows_val, th.smoothing)
     xt = smooth(r_test, rows_test, th.smoothing)
     out: dict = {"factor": [], "false_alarms_per_h": [], "val_false_alarms_per_h": [], "detection_pct": [],
-                 "delay_median_ms": [], "detection_pct_impulse": [], "detection_pct_sustained": []}
+                 "delay_median_ms": [], "detection_pct_impulse": [], "detection_pct_sustained": [],
+                 "alarm_time_pct": []}
+    free = np.asarray(free, bool)
     for f in factors:
         t = Thresholds(c=th.c * float(f), m=th.m, rate_per_h=float("nan"), method=th.method, hours=th.hours,
                        events_on_set=-1, smoothing=th.smoothing, merge=th.merge)
@@ -400,4 +407,6 @@ def roc(r_val: np.ndarray, rows_val: Rows, r_test: np.ndarray, rows_test: Rows, 
         out["delay_median_ms"].append(s["all"]["delay_median_ms"])
         out["detection_pct_impulse"].append(100.0 - s["impulse"]["missed_pct"])
         out["detection_pct_sustained"].append(100.0 - s["sustained"]["missed_pct"])
+        on = np.any(alarms(xt[free], t), axis=1)
+        out["alarm_time_pct"].append(100.0 * float(on.mean()) if on.size else float("nan"))
     return out

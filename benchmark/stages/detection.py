@@ -506,9 +506,14 @@ def _fmt(x, nd: int = 0) -> str:
 def matched_point(roc_: dict, max_rate: float) -> tuple[float | None, float | None]:
     """``(detection [%], delay median [ms])`` of the ROC point with the highest detection among those whose
     *measured* test false-alarm rate is ``<= max_rate`` [1/h]; ``(None, None)`` when there is none."""
+    from benchmark.detection.detector import MAX_ALARM_TIME_PCT
+
     best = None
-    for fa, det, dl in zip(roc_["false_alarms_per_h"], roc_["detection_pct"], roc_["delay_median_ms"]):
-        if fa is not None and det is not None and fa <= max_rate + 1e-9 and (best is None or det > best[0]):
+    on = roc_.get("alarm_time_pct") or [0.0] * len(roc_["detection_pct"])
+    for fa, det, dl, a in zip(roc_["false_alarms_per_h"], roc_["detection_pct"], roc_["delay_median_ms"], on):
+        if fa is None or det is None or a is None or a > MAX_ALARM_TIME_PCT:
+            continue
+        if fa <= max_rate + 1e-9 and (best is None or det > best[0]):
             best = (det, dl)
     return best if best is not None else (None, None)
 

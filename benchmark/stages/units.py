@@ -40,6 +40,11 @@ def predictor_options(cfg: dict, name: str) -> dict:
     return opts
 
 
+def detection_applies(cfg: dict, unit) -> bool:
+    """Is the unit also scored as a contact detector (:mod:`benchmark.stages.detection`)? Main units, first seed."""
+    return bool(cfg["detection"]["enabled"]) and unit.group == "main" and unit.seed == cfg["seeds"][0]
+
+
 def run_unit(runner, unit, data) -> dict:
     """The unit's record: key, status, metrics (not when failed), timings, learning curve, trace."""
     import torch
@@ -82,6 +87,10 @@ def run_unit(runner, unit, data) -> dict:
         rec["training"] = training
         rec["status"] = training["status"]
     rec["metrics"] = metrics_mod.compute_all(pred, data.test.y, data.test.moving)
+    if detection_applies(cfg, unit):
+        from benchmark.stages import detection as detection_stage
+
+        rec["detection"] = detection_stage.evaluate_unit(runner, unit, pred_obj)
     n_params = getattr(pred_obj, "n_parameters_", None)
     if n_params is not None:
         rec["n_parameters"] = int(n_params)
