@@ -286,12 +286,11 @@ class Runner:
         }
         atomic_write_json(self.out / "results.json", results)
         t0 = time.perf_counter()
-        build(self.out)
+        pdf = build(self.out)  # the PDF shows the stage times up to the report; results.json gets the report's too
         self.stage_times["report"] = time.perf_counter() - t0
         results["run"]["stage_times"] = self.stage_times
         results["run"]["wall_s"] = time.perf_counter() - t_start
         atomic_write_json(self.out / "results.json", results)
-        pdf = build(self.out)
         self.log("\nwall time per stage:")
         for k, v in self.stage_times.items():
             self.log(f"  {k:<16} {v:8.1f} s")

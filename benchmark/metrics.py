@@ -2,7 +2,7 @@
 
 Definitions (the paper's Eq. 5 and Tables III-V):
 
-* ``mae_j = mean |tau_hat - tau|`` [Nm] per joint; ``sum_mae`` is the six-joint sum (the paper's "cumulative error").
+* ``mae_j = mean |tau_hat - tau|`` [Nm] per joint; ``sum_mae`` is the sum over joints (the paper's "cumulative error").
 * ``rmse_j = sqrt(mean (tau_hat - tau)^2)`` [Nm].
 * ``pct_max_j = 100 * mae_j / max_op_j``: the error as a percentage of the joint's **maximum operating torque**, defined
   as the observed maximum ``|tau|`` of that joint over the evaluated (test) samples of the set. This is what the

@@ -191,8 +191,9 @@ def format_table(results: dict) -> str:
         head = "all samples" if subset == "all" else "moving samples only (some |qd_j| > 4 sigma_j)"
         lines.append(f"\nvalidation on {Path(VALIDATION_FILE).name}, {head} (MEASURED UR10e, gains "
                      f"{results['gains']}):")
-        lines.append(f"{'model':<24}" + "".join(f"{'j' + str(j + 1):>14}" for j in range(6)) + f"{'sum RMSE':>10}")
-        lines.append(f"{'':<24}" + "".join(f"{'RMSE Nm (rel)':>14}" for _ in range(6)))
+        n = len(next(iter(results["models"].values()))[subset]["rmse"]) if results["models"] else 0
+        lines.append(f"{'model':<24}" + "".join(f"{'j' + str(j + 1):>14}" for j in range(n)) + f"{'sum RMSE':>10}")
+        lines.append(f"{'':<24}" + "".join(f"{'RMSE Nm (rel)':>14}" for _ in range(n)))
         for label, e in results["models"].items():
             r, rel = e[subset]["rmse"], e[subset]["rel_pct"]
             cells = "".join(f"{a:>7.2f} ({b:>3.0f}%)" for a, b in zip(r, rel))

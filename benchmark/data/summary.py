@@ -99,7 +99,8 @@ def twin_summary(clips: Sequence[Clip], config=None) -> str:
     t0 = time.perf_counter()
     predict = fit_classical([c for c in clips if c.meta.role == "train"], step=16)
     t_fit = time.perf_counter() - t0
-    lines.append("joint:                              " + " ".join(f"{'j' + str(j + 1):>7}" for j in range(6)))
+    n = clips[0].q.shape[1]
+    lines.append("joint:                              " + " ".join(f"{'j' + str(j + 1):>7}" for j in range(n)))
     for name in SETS:
         try:
             sp = paper_split(clips, name, n_train=min(15, _count(clips, name, "train")),
