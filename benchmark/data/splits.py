@@ -110,6 +110,22 @@ class Split:
                 f"{len(self.val)} validation ({self.val_mode}), {len(self.test)} test")
 
 
+def train_validation(picked: Sequence[Clip], by: str, val_frac: float = 0.2) -> tuple[list[Clip], list[Clip]]:
+    """The 80/20 train/validation split of the picked training clips, ``by`` whole clips (every ``1/val_frac``-th
+    clip is a validation clip) or by block (the last ``val_frac`` of every clip)."""
+    if by == "clip":
+        step = max(2, int(round(1.0 / val_frac)))
+        val_idx = set(range(step // 2, len(picked), step)) or {len(picked) - 1}
+        return ([c for i, c in enumerate(picked) if i not in val_idx],
+                [c for i, c in enumerate(picked) if i in val_idx])
+    train, val = [], []
+    for c in picked:
+        cut = int(round(len(c) * (1.0 - val_frac)))
+        train.append(slice_clip(c, 0, cut, "#train"))
+        val.append(slice_clip(c, cut, len(c), "#val"))
+    return train, val
+
+
 def paper_split(clips: Sequence[Clip], name: str, n_train: int = 15, n_test: int | None = 15,
                 val_frac: float = 0.2, by: str = "clip") -> Split:
     """The set ``name``: ``n_train`` training clips split 80/20 ``by`` clip or block, ``n_test`` test clips."""
@@ -119,17 +135,7 @@ def paper_split(clips: Sequence[Clip], name: str, n_train: int = 15, n_test: int
         raise ValueError(f"val_frac must be in (0, 1), got {val_frac}")
     picked = select(clips, name, "train", n_train)
     test = select(clips, name, "test", n_test)
-    if by == "clip":
-        step = max(2, int(round(1.0 / val_frac)))
-        val_idx = set(range(step // 2, len(picked), step)) or {len(picked) - 1}
-        train = [c for i, c in enumerate(picked) if i not in val_idx]
-        val = [c for i, c in enumerate(picked) if i in val_idx]
-    else:
-        train, val = [], []
-        for c in picked:
-            cut = int(round(len(c) * (1.0 - val_frac)))
-            train.append(slice_clip(c, 0, cut, "#train"))
-            val.append(slice_clip(c, cut, len(c), "#val"))
+    train, val = train_validation(picked, by, val_frac)
     vmax, mlo, mhi, table = SETS[name]
     rule = f"Table {table}: speed <= {vmax:g} %, payload {mlo:g}-{mhi:g} kg"
     return Split(name=name, train=train, val=val, test=test, val_mode=by, rule=rule,

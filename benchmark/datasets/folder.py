@@ -552,7 +552,7 @@ class FolderDataset(Dataset):
     def build_splits(self, cfg: dict, log=print) -> dict:
         """``{name: Split}`` of raw clips (clips with qdd columns already prepared), 80/20 train/validation."""
         from benchmark.data.schema import BadInputError
-        from benchmark.data.splits import Split, slice_clip
+        from benchmark.data.splits import Split, train_validation
         from benchmark.stages.windows import max_window
 
         m = self.manifest
@@ -568,16 +568,7 @@ class FolderDataset(Dataset):
                 if len(picked) < 2:
                     raise ManifestError(f"{m.file}: key 'splits.{name}.train' selects {len(picked)} clip, too few "
                                         f"for whole-clip validation; set 'splits.{name}.validation' = \"block\"")
-                step = max(2, int(round(1.0 / m.val_fraction)))
-                val_idx = set(range(step // 2, len(picked), step)) or {len(picked) - 1}
-                train = [c for i, c in enumerate(picked) if i not in val_idx]
-                val = [c for i, c in enumerate(picked) if i in val_idx]
-            else:
-                train, val = [], []
-                for c in picked:
-                    cut = int(round(len(c) * (1.0 - m.val_fraction)))
-                    train.append(slice_clip(c, 0, cut, "#train"))
-                    val.append(slice_clip(c, cut, len(c), "#val"))
+            train, val = train_validation(picked, by, m.val_fraction)
             test = [clips[n] for n in test_names]
             for c in train + val + test:
                 if len(c) < need:

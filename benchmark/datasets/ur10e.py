@@ -59,7 +59,7 @@ class UR10eDataset(Dataset):
         return 100.0 / int(cfg["ur10e"]["decimate"])
 
     def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:
-        from benchmark.data.splits import Split, slice_clip
+        from benchmark.data.splits import Split, train_validation
         from benchmark.data.ur10e import load_ur10e_csv_report
         from benchmark.ur10e_identification import VALIDATION_FILE, identification_files
 
@@ -79,11 +79,7 @@ class UR10eDataset(Dataset):
                            meta=replace(clip.meta, role=role))
 
         picked = [one(p, "train") for p in identification_files(root)]
-        train, val = [], []
-        for c in picked:
-            cut = int(round(0.8 * len(c)))
-            train.append(slice_clip(c, 0, cut, "#train"))
-            val.append(slice_clip(c, cut, len(c), "#val"))
+        train, val = train_validation(picked, "block", 0.2)
         test = [one(root / VALIDATION_FILE, "test")]
         split = Split(name=SPLIT, train=train, val=val, test=test, val_mode="block",
                       rule=f"UR10e (MEASURED): unloaded excitation runs -> ptp validation, every {step}th sample",
