@@ -55,7 +55,7 @@ class TwinDataset(Dataset):
             if cfg[kind]["enabled"] and cfg[kind]["split"] not in splits:
                 raise ConfigError(f"config key '{kind}.split' = {cfg[kind]['split']!r}: expected one of the run's "
                                   f"splits {splits}")
-        tc = self.twin_config(cfg)
+        self.twin_config(cfg)  # unknown fields and values the TwinConfig refuses
         defaults = TwinConfig()
         for k, v in cfg["twin"]["overrides"].items():
             d = getattr(defaults, k)
@@ -64,7 +64,6 @@ class TwinDataset(Dataset):
                     isinstance(d, tuple) and not isinstance(v, (list, tuple))):
                 raise ConfigError(f"config key 'twin.overrides.{k}' = {v!r}: expected a value like the default "
                                   f"{d!r} ({type(d).__name__})")
-        del tc
 
     def robot(self, cfg: dict):
         from identification.robot import cura6
