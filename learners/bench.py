@@ -25,6 +25,8 @@ import torch
 
 from learners.export import export_numpy, export_torchscript
 from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
+from learners.registry import make
+from learners.sequence import SLICE_TARGETS
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor, parameter_report
 from learners.train import available_cpus, configure_threads
 from learners.windows import WindowSet
@@ -62,6 +64,105 @@ def _train_throughput(module: torch.nn.Module, x: np.ndarray, y: torch.Tensor, s
                 spent[plain] += time.perf_counter() - t0
     rate = {k: steps * batch / v if v else None for k, v in spent.items()}
     return rate[False], rate[True] if has_plain else None
+
+
+def _alternating(steps: dict[str, Callable[[], int]], n: int, warmup: int) -> dict[str, float]:
+    """Targets/s of each Adam-step closure (it returns its number of targets), the closures taking turns step by
+    step so that a change of machine load hits all alike."""
+    spent = dict.fromkeys(steps, 0.0)
+    done = dict.fromkeys(steps, 0)
+    for i in range(warmup + n):
+        for name, step in steps.items():
+            t0 = time.perf_counter()
+            k = step()
+            if i >= warmup:
+                spent[name] += time.perf_counter() - t0
+                done[name] += k
+    return {name: done[name] / spent[name] for name in steps}
+
+
+def _window_step(module: torch.nn.Module, x: torch.Tensor, y: torch.Tensor, batch: int = 512
+                 ) -> Callable[[], int]:
+    """One Adam step of the windowed ``fit`` path on random windows of ``x`` (N, F, W)."""
+    opt = torch.optim.Adam(module.parameters(), lr=1e-3)
+    gen = torch.Generator().manual_seed(0)
+
+    def step() -> int:
+        idx = torch.randint(0, x.shape[0], (batch,), generator=gen)
+        loss = torch.mean((module(x.index_select(0, idx)) - y.index_select(0, idx)) ** 2)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        return batch
+    return step
+
+
+def _sequence_step(module: torch.nn.Module, seq: torch.Tensor, yseq: torch.Tensor, context: int,
+                   batch: int = 512, targets: int = SLICE_TARGETS, recurrent: bool = False) -> Callable[[], int]:
+    """One Adam step of sequence mode: ``batch // targets`` random slices of ``context + targets`` steps of the
+    long sequence ``seq`` (F, T), loss on the last ``targets`` steps (for an LSTM: its per-step outputs)."""
+    opt = torch.optim.Adam(module.parameters(), lr=1e-3)
+    gen = torch.Generator().manual_seed(0)
+    k = max(1, batch // targets)
+    span = context + targets
+    offsets = torch.arange(span)
+
+    def step() -> int:
+        start = torch.randint(0, seq.shape[1] - span, (k,), generator=gen)
+        pos = start[:, None] + offsets  # (k, span)
+        xb = seq[:, pos].transpose(0, 1)  # (k, F, span)
+        yb = yseq[:, pos[:, context:]].transpose(0, 1)  # (k, n, targets)
+        out = module.forward_sequence(xb)[..., context:]
+        loss = torch.mean((out - yb) ** 2)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        return k * targets
+    return step
+
+
+def sequence_mode(steps: int = 12, warmup: int = 3) -> dict[str, float]:
+    """Training targets/s of sequence mode (:mod:`learners.sequence`) against the windowed ``fit`` path, all on the
+    current threads, taking turns step by step; ratios against the paper CNN-TCN's pruned windowed path of this
+    run. Batches of 512 targets (4 slices of 128 in sequence mode), window 16 x 24 features."""
+    rng = np.random.default_rng(1)
+    w, f, n = 16, 24, 6
+    x = torch.from_numpy(rng.normal(size=(8192, f, w)).astype(np.float32))
+    y = torch.from_numpy(rng.normal(size=(8192, n)).astype(np.float32))
+    seq = torch.from_numpy(rng.normal(size=(f, 200_000)).astype(np.float32))
+    yseq = torch.from_numpy(rng.normal(size=(n, 200_000)).astype(np.float32))
+
+    def build(pred):
+        torch.manual_seed(0)
+        return pred._build_module(f, n)
+
+    cnn_tcn = build(CNNTCNPredictor())
+    rf = {"cnn_tcn_opt": build(JointwiseCNNTCNPredictor()), "cnn_tcn_rf": build(make("cnn_tcn_rf"))}
+    lstm = build(LSTMPredictor())
+    cases: dict[str, Callable[[], int]] = {
+        "cnn_tcn window (pruned, fit path)": _window_step(cnn_tcn, x, y),
+        "cnn_tcn sequence, 63-step context (longer-context variant)": _sequence_step(
+            build(CNNTCNPredictor()), seq, yseq, cnn_tcn.receptive_field - 1)}
+    for name, module in rf.items():
+        assert module.receptive_field <= w, (name, module.receptive_field)
+        cases[f"{name} window (pruned, fit path)"] = _window_step(module, x, y)
+        cases[f"{name} sequence (R={module.receptive_field} <= W: same model)"] = _sequence_step(
+            build(JointwiseCNNTCNPredictor()) if name == "cnn_tcn_opt" else build(make(name)), seq, yseq, w - 1)
+    cases["lstm window (fit path)"] = _window_step(lstm, x, y)
+    cases["lstm stateless slices of 128 (longer-context variant)"] = _sequence_step(build(LSTMPredictor()), seq,
+                                                                                    yseq, w - 1)
+    rates = _alternating(cases, steps, warmup)
+    base = rates["cnn_tcn window (pruned, fit path)"]
+    print(f"sequence mode: training targets/s, {torch.get_num_threads()} thread(s), batch 512 targets "
+          f"(x: against the paper CNN-TCN's pruned windowed fit path of this run):")
+    for name, r in rates.items():
+        print(f"  {name:62s} {r:8.0f}   x{r / base:.2f}")
+    for name in rf:
+        win = rates[f"{name} window (pruned, fit path)"]
+        sq = rates[f"{name} sequence (R={rf[name].receptive_field} <= W: same model)"]
+        print(f"  {name}: sequence vs its own windowed path x{sq / win:.2f}")
+    keys = {k: k.split(" (")[0].replace(" ", "_").replace(",", "") for k in rates}
+    return {f"seq_{keys[k]}": v for k, v in rates.items()} | {"seq_base_cnn_tcn_window": base}
 
 
 def _spin(stop) -> None:  # a CPU-bound competitor
@@ -149,6 +250,9 @@ def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> di
             print(f"  {name:12s} plain eager {plain:8.0f}   pruned (used by fit) {fast:8.0f}   x{fast / plain:.2f}")
         else:
             print(f"  {name:12s} {fast:8.0f}")
+
+    # --- sequence mode --------------------------------------------------------------------------------------------
+    res.update(sequence_mode(steps=max(2, steps), warmup=warmup))
 
     # --- quiet vs one competing process -------------------------------------------------------------------------
     res.update(busy_machine(x, y, steps=max(2, steps // 2), warmup=warmup))

@@ -38,9 +38,12 @@ REGISTRY: dict[str, tuple[type[Predictor], dict[str, Any], tuple[str, ...], str]
     "tcn": (TCNPredictor, {}, ALL, "TCN, kernel 3, dilations 1,2,4,8"),
     "cnn_tcn": (CNNTCNPredictor, {}, ALL, "CNN-TCN (paper Fig. 4)"),
     "cnn_tcn_opt": (JointwiseCNNTCNPredictor, {}, ALL, "CNN-TCN, optimised input (paper Sec. V.B, Table II)"),
+    "cnn_tcn_rf": (CNNTCNPredictor, {"conv_kernel": 2, "kernel_size": 2, "dilations": (1, 2, 4)}, ALL,
+                   "CNN-TCN with its receptive field fitted to a 16-step window (kernels 2, dilations 1,2,4: "
+                   "16 steps; the paper's sees 63): trains in sequence mode"),
     "hybrid": (HybridPredictor, {}, ALL, "rigid_body_lmi + CNN-TCN on its residual"),
 }
-for _base in ("arx", "lstm", "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid"):
+for _base in ("arx", "lstm", "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "cnn_tcn_rf", "hybrid"):
     _cls, _kw, _tasks, _desc = REGISTRY[_base]
     _d = _desc + (", increment target" if _base != "hybrid" else ", residual of classical_persistence")
     REGISTRY[f"{_base}_inc"] = (_cls, {**_kw, "target": "increment"}, FORECASTS, _d)

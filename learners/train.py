@@ -39,6 +39,7 @@ from learners.convergence import (
     TrainingFailed,
     TrainingReport,
 )
+from learners.sequence import TRAIN_MODES, Slices, make_slices, receptive_field, sequence_output
 from learners.windows import WindowSet, is_forecast
 
 TARGETS = ("absolute", "increment")
@@ -157,6 +158,7 @@ class SkipNet(nn.Module):
                  mask: torch.Tensor | None = None) -> None:
         super().__init__()
         self.net = net
+        self.n_features, self.window = int(n_features), int(window)
         self.skip = nn.Linear(n_features * window, n_out)
         #: per-output gate on the network branch, small at the start: epoch 0 is the linear model plus a small
         #: perturbation (0 would block the branch's gradients; 1 adds an untrained network's noise to ARX)
@@ -169,6 +171,13 @@ class SkipNet(nn.Module):
     def linear(self, x: torch.Tensor) -> torch.Tensor:
         w = self.skip.weight if self.mask is None else self.skip.weight * self.mask
         return torch.nn.functional.linear(x.flatten(1), w, self.skip.bias)
+
+    def linear_sequence(self, x: torch.Tensor) -> torch.Tensor:
+        """The skip path at every step of a sequence that has a full window behind it: a ``W``-tap convolution,
+        ``(B, F, T) -> (B, n_out, T - W + 1)``, output ``j`` equal to :meth:`linear` on the window ending at step
+        ``j + W - 1``."""
+        w = self.skip.weight if self.mask is None else self.skip.weight * self.mask
+        return torch.nn.functional.conv1d(x, w.reshape(w.shape[0], self.n_features, self.window), self.skip.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.gate * self.net(x) + self.linear(x)
@@ -215,13 +224,16 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
                  patience: int = DEFAULT_PATIENCE, min_rel_improvement: float = DEFAULT_MIN_REL_IMPROVEMENT,
                  lr_schedule: str = "plateau", weight_decay: float = 0.0, seed: int = 0, progress: bool = True,
                  desc: str = "train", epoch_windows: int | None = None, device: str = "cpu",
-                 untrained_val_loss: float | None = None) -> TrainingReport:
+                 untrained_val_loss: float | None = None, slices: Slices | None = None) -> TrainingReport:
     """Adam + MSE with early stopping on ``(xv, yv)`` (:mod:`learners.convergence`); restores the best weights;
     returns the :class:`~learners.convergence.TrainingReport` (learning curve, best epoch, stop reason).
 
     ``xt``: (N, F, W) standardised inputs, ``yt``: (N, n) standardised targets. ``epoch_windows``: windows drawn
     (without replacement, afresh each epoch) per epoch; None: every window every epoch. Without validation data
     the training loss stands in for it. ``device``: where the batches are computed ("cpu" or "cuda").
+    ``slices``: train in sequence mode (:mod:`learners.sequence`) on these slices instead of on ``xt, yt``:
+    ``batch_size`` targets per step as ``batch_size // L`` slices, ``epoch_windows`` targets per epoch; validation
+    stays windowed.
     """
     if lr_schedule not in LR_SCHEDULES:
         raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {lr_schedule!r}")
@@ -229,9 +241,19 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
     dev = torch.device(device)
     module.to(dev)
     opt = torch.optim.Adam([p for p in module.parameters() if p.requires_grad], lr=lr, weight_decay=weight_decay)
-    n = xt.shape[0]
-    n_ep = n if epoch_windows is None else min(n, int(epoch_windows))
-    steps = max(1, -(-n_ep // batch_size))
+    if slices is None:
+        n = xt.shape[0]
+        n_ep = n if epoch_windows is None else min(n, int(epoch_windows))
+        per_step = batch_size
+    else:
+        seq_len = slices.y.shape[-1]
+        per_step = max(1, batch_size // seq_len)  # slices per step
+        n = len(slices)
+        per_slice = slices.n_targets / n
+        want = slices.n_targets if epoch_windows is None else min(slices.n_targets, int(epoch_windows))
+        n_ep = max(1, min(n, int(round(want / per_slice))))  # slices per epoch
+        smask = slices.mask.to(dev)
+    steps = max(1, -(-n_ep // per_step))
     if lr_schedule == "plateau" and xv is not None:
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(1, patience // 3),
                                                            min_lr=lr / 64)
@@ -254,18 +276,28 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
         module.train()
         perm = torch.randperm(n, generator=gen)[:n_ep]
         tot = 0.0
-        for s in range(0, n_ep, batch_size):
-            idx = perm[s:s + batch_size]
-            xb, yb = xt.index_select(0, idx).to(dev), yt.index_select(0, idx).to(dev)
+        counted = 0
+        for s in range(0, n_ep, per_step):
+            idx = perm[s:s + per_step]
             opt.zero_grad(set_to_none=True)
-            loss = torch.mean((module(xb) - yb) ** 2)
+            if slices is None:
+                xb, yb = xt.index_select(0, idx).to(dev), yt.index_select(0, idx).to(dev)
+                loss = torch.mean((module(xb) - yb) ** 2)
+                k = idx.numel()
+            else:
+                xb, yb = slices.x.index_select(0, idx).to(dev), slices.y.index_select(0, idx).to(dev)
+                mb = smask.index_select(0, idx)
+                k = int(mb.sum())
+                err = (sequence_output(module, xb, slices.context) - yb) ** 2
+                loss = (err * mb[:, None, :]).sum() / max(1, k * yb.shape[1])
             loss.backward()
             opt.step()
             if isinstance(sched, torch.optim.lr_scheduler.OneCycleLR):
                 sched.step()
-            tot += float(loss.detach()) * idx.numel()
-        seen += n_ep
-        train_loss = tot / n_ep
+            tot += float(loss.detach()) * k
+            counted += k
+        seen += counted
+        train_loss = tot / max(1, counted)
         val_loss = _evaluate(module, xv, yv, dev) if xv is not None else train_loss
         lr_now = opt.param_groups[0]["lr"]
         report.history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss, "lr": lr_now,
@@ -301,7 +333,9 @@ class NetworkPredictor(Predictor):
     ``weight_decay``, ``max_train_windows`` (a fixed random subset; None: all), ``epoch_windows`` (windows drawn
     afresh each epoch from the training set; None: all), ``val_fraction`` (when no ``val`` is given), ``seed``,
     ``n_threads`` (None: all available CPUs), ``progress`` (tqdm bar), ``fast`` (use the pruned last-step
-    evaluation where the network has one; same results as the plain evaluation).
+    evaluation where the network has one; same results as the plain evaluation), ``train_mode`` ("auto" default:
+    sequence mode where it is the same model, see :mod:`learners.sequence`, else "window"; "sequence" refuses a
+    network whose receptive field exceeds the window or that has none).
     Subclasses implement ``_build_module(n_features, n_joints) -> nn.Module`` taking ``(B, F, W)``.
     """
 
@@ -310,7 +344,7 @@ class NetworkPredictor(Predictor):
                  max_train_windows: int | None = None, val_fraction: float = 0.2, seed: int = 0,
                  n_threads: int | None = None, progress: bool = True, fast: bool = True,
                  epoch_windows: int | None = None, min_rel_improvement: float = DEFAULT_MIN_REL_IMPROVEMENT,
-                 device: str = "cpu", linear_skip: bool = True) -> None:
+                 device: str = "cpu", linear_skip: bool = True, train_mode: str = "auto") -> None:
         self.target = target
         self.lr = lr
         self.batch_size = batch_size
@@ -328,6 +362,7 @@ class NetworkPredictor(Predictor):
         self.min_rel_improvement = min_rel_improvement
         self.device = device
         self.linear_skip = linear_skip
+        self.train_mode = train_mode
 
     @classmethod
     def _param_names(cls) -> list[str]:
@@ -366,6 +401,27 @@ class NetworkPredictor(Predictor):
 
     def _fit_offset_model(self, train: WindowSet) -> None:
         """Hook for predictors whose offset is itself fitted (the hybrid)."""
+
+    def _resolve_train_mode(self, subset: bool) -> str:
+        """"window" or "sequence" for the built module (:mod:`learners.sequence`); ``subset``: only some training
+        windows are used (``max_train_windows``), where slices of whole runs would mostly compute unused steps."""
+        if self.train_mode not in TRAIN_MODES:
+            raise ValueError(f"{type(self).__name__}: train_mode must be one of {TRAIN_MODES}, "
+                             f"got {self.train_mode!r}")
+        if self.train_mode == "window":
+            return "window"
+        rf = receptive_field(self.module_)
+        exact = rf is not None and rf <= self.window_
+        if self.train_mode == "sequence" and not exact:
+            why = ("it has no finite receptive field (recurrent)" if rf is None else
+                   f"its receptive field of {rf} steps exceeds the window of {self.window_}: a pass over a slice "
+                   f"would see beyond the window, a longer-context model")
+            raise ValueError(f"{type(self).__name__}: train_mode='sequence' needs a causal convolutional network "
+                             f"that sees only its window, but {why}; use train_mode='window'"
+                             + (f" or a window of at least {rf}" if rf is not None else ""))
+        if self.train_mode == "auto" and (not exact or subset):
+            return "window"
+        return "sequence"
 
     # --- fit / predict -----------------------------------------------------------------------------------------
     def fit(self, train: WindowSet, val: WindowSet | None = None) -> NetworkPredictor:
@@ -416,13 +472,19 @@ class NetworkPredictor(Predictor):
         if self.linear_skip:
             untrained = _evaluate(self.module_, xv, yv) if xv is not None else _evaluate(self.module_, xt, yt)
             self.skip_alpha_ = init_skip(self.module_, xt, yt, xv, yv, seed=self.seed)
+        mode = self._resolve_train_mode(idx_train.size < len(train) - (0 if val is not None else idx_val.size))
+        slices = None
+        if mode == "sequence":
+            keep = idx_train
+            slices = make_slices(train, self.x_scaler_, self.y_scaler_.transform(target).astype(np.float32), keep)
         report = train_module(self.module_, xt, yt, xv, yv, lr=self.lr, batch_size=self.batch_size,
                               max_epochs=self.max_epochs, patience=self.patience,
                               min_rel_improvement=self.min_rel_improvement, lr_schedule=self.lr_schedule,
                               weight_decay=self.weight_decay, seed=self.seed, progress=self.progress,
                               desc=self.name or type(self).__name__, epoch_windows=self.epoch_windows,
-                              device=resolve_device(self.device), untrained_val_loss=untrained)
-        self.training_ = report.to_dict()
+                              device=resolve_device(self.device), untrained_val_loss=untrained, slices=slices)
+        self.train_mode_ = mode
+        self.training_ = {**report.to_dict(), "train_mode": mode}
         self.history_ = report.history
         if report.failed:
             raise TrainingFailed(report.stop_reason, report)
