@@ -166,6 +166,7 @@ def validate(cfg: dict) -> None:
     from benchmark import datasets
     from benchmark.data.windows import TASKS, WINDOW_RANGE
     from learners.registry import REGISTRY, TASKS_OF
+    from learners.sequence import TRAIN_MODES
     from learners.train import DEVICES, LR_SCHEDULES
 
     if not isinstance(cfg["dataset"], str):
@@ -211,6 +212,7 @@ def validate(cfg: dict) -> None:
     _int("training.epoch_windows", tr["epoch_windows"], 1, null=True)
     _int("training.max_val_windows", tr["max_val_windows"], 1, null=True)
     _choice("training.lr_schedule", tr["lr_schedule"], LR_SCHEDULES)
+    _choice("training.train_mode", tr["train_mode"], TRAIN_MODES)
     _int("training.n_threads", tr["n_threads"], 1, null=True)
     _bool("training.progress", tr["progress"])
     _int("training.max_identification_samples", tr["max_identification_samples"], 100, null=True)

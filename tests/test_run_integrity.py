@@ -53,6 +53,7 @@ def silent(*_a) -> None:
     ('predictors.forecast=["arx"]', "persistence"),
     ("executor=cluster", "executor"),
     ("training.device=tpu", "training.device"),
+    ("training.train_mode=slices", "training.train_mode"),
 ])
 def test_config_errors_name_the_key(override: str, needle: str) -> None:
     extra = ['splits=["low_speed_multi_load"]'] if override.startswith("window_sweep") else []

@@ -18,7 +18,7 @@ from benchmark.config import ConfigError
 
 #: config keys of ``training`` passed to the predictors that take them
 TRAINING_KEYS = ("max_epochs", "patience", "min_rel_improvement", "lr", "batch_size", "max_train_windows",
-                 "epoch_windows", "lr_schedule", "n_threads", "device")
+                 "epoch_windows", "lr_schedule", "train_mode", "n_threads", "device")
 
 
 def predictor_options(cfg: dict, name: str) -> dict:
