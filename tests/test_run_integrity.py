@@ -60,7 +60,7 @@ def test_config_errors_name_the_key(override: str, needle: str) -> None:
     t0 = time.perf_counter()
     with pytest.raises(config.ConfigError, match=needle.replace("[", r"\[").replace(".", r"\.")) as err:
         config.load("quick", overrides=extra + [override])
-    assert time.perf_counter() - t0 < 2.0
+    assert time.perf_counter() - t0 < 20.0  # refused before any stage (a stage takes minutes); not a speed test
     assert "expected" in str(err.value) or "valid" in str(err.value) or "JSON" in str(err.value) \
         or "must hold" in str(err.value)
 
@@ -163,3 +163,14 @@ def test_kill_9_resume_and_corrupt_records_give_identical_tables(tmp_path) -> No
     r.run()
     assert r.n_cached == 1 and any("discarding" in m and done[0].name in m for m in logs)
     assert _tables(out) == expected
+
+
+def test_identification_runs_without_the_excitation_stage(tmp_path) -> None:
+    """With excitation disabled the twin identifies on a random feasible Fourier trajectory (once a crash)."""
+    out = tmp_path / "o"
+    Runner(tiny_cfg("identification.enabled=true",
+                    'predictors={"forecast": ["persistence"], "forecast_planned": ["persistence"], '
+                    '"inverse_dynamics": ["arx"]}'), out, log=silent).run()
+    models = json.loads((out / "identification.json").read_text())["models"]
+    lmi = [m for m in models.values() if m.get("method") == "lmi"]
+    assert lmi and all(min(m["masses_kg"]) > 0 for m in lmi)

@@ -134,7 +134,7 @@ class TwinDataset(Dataset):
         if exc is None:
             from identification.excitation import random_feasible_trajectory
 
-            traj = random_feasible_trajectory(robot, harmonics=cfg["excitation"]["harmonics"], seed=0)
+            traj = random_feasible_trajectory(robot, harmonics=cfg["excitation"]["harmonics"], rng=0)
             sample, period = traj.sample, traj.period_s
         else:
             sample, period = exc.sample, exc.period_s
