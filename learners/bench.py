@@ -8,10 +8,14 @@
    (:meth:`learners.tcn.TCNNet.forward_last`). The two alternate step by step on the same module.
    On a machine shared with other processes, multi-threaded timings are erratic (a thread that is descheduled
    stalls the others); ``--threads 1`` gives the stable figures.
-2. Busy machine: CNN-TCN training throughput with 1 and with all CPUs' threads, alone and beside one competing
+2. Sequence mode (:mod:`learners.sequence`): training targets/s of one pass over slices against the windowed
+   ``fit`` path, on 1 thread (the units' setting) and on all CPUs: the networks whose receptive field fits the
+   window (the same model, ``cnn_tcn_opt`` and ``cnn_tcn_rf``), and, labelled as longer-context variants that
+   ``fit`` does not use, the paper's CNN-TCN over slices with its 63-step context and an LSTM run over slices.
+3. Busy machine: CNN-TCN training throughput with 1 and with all CPUs' threads, alone and beside one competing
    CPU-bound process (a spinning loop), measured back to back; the ratio quiet/busy is the collapse a unit suffers
    when the machine is shared (the benchmark's units train on 1 thread each for this reason).
-3. Single-window CNN-TCN inference latency on one thread: plain eager torch call, pruned eager call, TorchScript
+4. Single-window CNN-TCN inference latency on one thread: plain eager torch call, pruned eager call, TorchScript
    (frozen) and the NumPy runtime of :mod:`learners.export`, with the largest deviation from the plain call.
 """
 
@@ -251,8 +255,11 @@ def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> di
         else:
             print(f"  {name:12s} {fast:8.0f}")
 
-    # --- sequence mode --------------------------------------------------------------------------------------------
-    res.update(sequence_mode(steps=max(2, steps), warmup=warmup))
+    # --- sequence mode, on 1 thread (as the benchmark's units) and on all CPUs ------------------------------------
+    for t in sorted({1, threads}):
+        configure_threads(t)
+        res.update({f"{k}_{t}t": v for k, v in sequence_mode(steps=max(2, steps), warmup=warmup).items()})
+    configure_threads(threads)
 
     # --- quiet vs one competing process -------------------------------------------------------------------------
     res.update(busy_machine(x, y, steps=max(2, steps // 2), warmup=warmup))
