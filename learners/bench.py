@@ -153,7 +153,7 @@ def sequence_mode(steps: int = 12, warmup: int = 3) -> dict[str, float]:
         cases[f"{name} sequence (R={module.receptive_field} <= W: same model)"] = _sequence_step(
             build(JointwiseCNNTCNPredictor()) if name == "cnn_tcn_opt" else build(make(name)), seq, yseq, w - 1)
     cases["lstm window (fit path)"] = _window_step(lstm, x, y)
-    cases["lstm stateless slices of 128 (longer-context variant)"] = _sequence_step(build(LSTMPredictor()), seq,
+    cases["lstm one pass over 143-step slices (longer-context variant)"] = _sequence_step(build(LSTMPredictor()), seq,
                                                                                     yseq, w - 1)
     rates = _alternating(cases, steps, warmup)
     base = rates["cnn_tcn window (pruned, fit path)"]
