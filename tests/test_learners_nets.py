@@ -245,6 +245,19 @@ def test_early_stopping_and_budget() -> None:
     assert np.all(np.isfinite(q.predict(ws)))
 
 
+@pytest.mark.parametrize("schedule", ["plateau", "none"])
+def test_a_larger_budget_changes_nothing_before_the_smaller_one_ends(schedule: str) -> None:
+    """Raising max_epochs only lets a unit go on: the first epochs are the same (what lets a profile's budget be
+    raised without rerunning the units that stopped before it)."""
+    ws = windows(200, 6)
+    kw = dict(channels=8, lr=3e-3, patience=50, lr_schedule=schedule, progress=False, n_threads=1)
+    short = make("tcn", max_epochs=3, **kw).fit(ws)
+    long = make("tcn", max_epochs=6, **kw).fit(ws)
+    strip = [{k: v for k, v in h.items() if k != "time_s"} for h in long.history_[:3]]
+    assert strip == [{k: v for k, v in h.items() if k != "time_s"} for h in short.history_]
+    assert short.training_["stop_reason"] == "budget" and len(long.history_) == 6
+
+
 def test_bench_quick_runs_and_fast_paths_agree(capsys) -> None:
     from learners.bench import main
 
