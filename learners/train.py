@@ -168,15 +168,17 @@ class SkipNet(nn.Module):
         else:
             self.mask = None
 
+    def _skip_weight(self) -> torch.Tensor:
+        return self.skip.weight if self.mask is None else self.skip.weight * self.mask
+
     def linear(self, x: torch.Tensor) -> torch.Tensor:
-        w = self.skip.weight if self.mask is None else self.skip.weight * self.mask
-        return torch.nn.functional.linear(x.flatten(1), w, self.skip.bias)
+        return torch.nn.functional.linear(x.flatten(1), self._skip_weight(), self.skip.bias)
 
     def linear_sequence(self, x: torch.Tensor) -> torch.Tensor:
         """The skip path at every step of a sequence that has a full window behind it: a ``W``-tap convolution,
         ``(B, F, T) -> (B, n_out, T - W + 1)``, output ``j`` equal to :meth:`linear` on the window ending at step
         ``j + W - 1``."""
-        w = self.skip.weight if self.mask is None else self.skip.weight * self.mask
+        w = self._skip_weight()
         return torch.nn.functional.conv1d(x, w.reshape(w.shape[0], self.n_features, self.window), self.skip.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -442,7 +444,8 @@ class NetworkPredictor(Predictor):
         if val is None:
             n_val = int(round(len(train) * self.val_fraction))
             idx_val, idx_train = idx_train[len(train) - n_val:], idx_train[:len(train) - n_val]
-        if self.max_train_windows is not None and idx_train.size > self.max_train_windows:
+        subsampled = self.max_train_windows is not None and idx_train.size > self.max_train_windows
+        if subsampled:
             idx_train = np.sort(rng.choice(idx_train, size=self.max_train_windows, replace=False))
         if idx_train.size == 0:
             raise ValueError(f"{type(self).__name__}: no training windows left")
@@ -472,11 +475,11 @@ class NetworkPredictor(Predictor):
         if self.linear_skip:
             untrained = _evaluate(self.module_, xv, yv) if xv is not None else _evaluate(self.module_, xt, yt)
             self.skip_alpha_ = init_skip(self.module_, xt, yt, xv, yv, seed=self.seed)
-        mode = self._resolve_train_mode(idx_train.size < len(train) - (0 if val is not None else idx_val.size))
+        mode = self._resolve_train_mode(subsampled)
         slices = None
         if mode == "sequence":
-            keep = idx_train
-            slices = make_slices(train, self.x_scaler_, self.y_scaler_.transform(target).astype(np.float32), keep)
+            slices = make_slices(train, self.x_scaler_, self.y_scaler_.transform(target).astype(np.float32),
+                                 idx_train)
         report = train_module(self.module_, xt, yt, xv, yv, lr=self.lr, batch_size=self.batch_size,
                               max_epochs=self.max_epochs, patience=self.patience,
                               min_rel_improvement=self.min_rel_improvement, lr_schedule=self.lr_schedule,
