@@ -134,6 +134,8 @@ class RobotModel:
     link_names: tuple[str, ...] | None = None  # root link, then the child link of each joint; None: link1..n
     fixed_links: tuple[tuple[str, str, str], ...] = ()  # (joint, parent link, child link) kept as fixed frames
     locked_joints: tuple[tuple[str, float], ...] = ()  # joints locked when loading, at position [rad or m]
+    lock_reasons: tuple[tuple[str, str], ...] = ()  # (joint, why it was locked: "prismatic", "mimic", ...)
+    notes: tuple[str, ...] = ()  # warnings of loading: unspecified limits, links without <inertial>, locked joints
     body_boxes: np.ndarray | None = field(default=None, repr=False)  # (n, 2, 3) geometry box per body [m], NaN: none
 
     @property
@@ -145,6 +147,15 @@ class RobotModel:
     def joint_names(self) -> list[str]:
         """Names of the joints, joint 1 first."""
         return [self.model.names[j] for j in range(1, self.model.njoints)]
+
+    def describe_joints(self) -> str:
+        """``"7 joints (j1, ..., j7); locked: f1 (prismatic) at 0 m, ..."`` -- for messages about joint counts."""
+        text = f"{self.n} joints ({', '.join(self.joint_names)})"
+        if self.locked_joints:
+            why = dict(self.lock_reasons)
+            text += "; locked: " + ", ".join(f"{nm} ({why.get(nm, 'locked')}) at {pos:g}"
+                                             for nm, pos in self.locked_joints)
+        return text
 
     @property
     def friction_prior(self) -> np.ndarray:
@@ -581,6 +592,80 @@ def _friction_attrs(joints: Sequence[_UrdfJoint]) -> JointFriction | None:
     return JointFriction(model, coeffs, vr, st, eps)
 
 
+def _inertial_of(link: ET.Element) -> tuple[float, np.ndarray] | None:
+    """``(mass [kg], inertia (3, 3) [kg m^2])`` of a link's ``<inertial>``, None where it has none."""
+    el = _child(link, "inertial")
+    if el is None:
+        return None
+    m_el, i_el = _child(el, "mass"), _child(el, "inertia")
+    mass = float(m_el.get("value", 0.0)) if m_el is not None else 0.0
+    g = (lambda k: float(i_el.get(k, 0.0))) if i_el is not None else (lambda k: 0.0)
+    inertia = np.array([[g("ixx"), g("ixy"), g("ixz")], [g("ixy"), g("iyy"), g("iyz")], [g("ixz"), g("iyz"), g("izz")]])
+    return mass, inertia
+
+
+def _check_inertials(path: Path, links: Mapping[str, ET.Element]) -> None:
+    """``ValueError`` naming the first link whose ``<inertial>`` cannot be a rigid body (``links``: those whose
+    inertia reaches the prior, i.e. moved by a joint of the arm; links fixed to the ground do not matter).
+
+    Refused: a mass that is negative or not finite, inertia on a massless link, an inertia matrix (about the COM)
+    with a negative principal moment or whose principal moments violate the triangle inequality
+    ``I1 + I2 >= I3`` (each a sum of two non-negative second moments of the mass). A zero moment is accepted (a
+    point mass or a thin rod, the physical limits), as is mass 0 with zero inertia (a frame).
+    """
+    for name, link in links.items():
+        try:
+            got = _inertial_of(link)
+        except ValueError as exc:
+            raise ValueError(f"{path}: link {name!r}: <inertial> holds a value that is not a number ({exc})") from exc
+        if got is None:
+            continue
+        mass, inertia = got
+        where = f"{path}: link {name!r}: <inertial>"
+        if not (math.isfinite(mass) and mass >= 0):
+            raise ValueError(f"{where} mass {mass:g} kg: a mass must be a finite number >= 0 kg (not physical)")
+        if not np.all(np.isfinite(inertia)):
+            raise ValueError(f"{where} inertia {inertia[np.triu_indices(3)].tolist()}: not finite")
+        scale = float(np.abs(inertia).max())
+        if mass == 0:
+            if scale > 0:
+                raise ValueError(f"{where} has mass 0 kg but a non-zero inertia (ixx..izz "
+                                 f"{inertia[np.triu_indices(3)].tolist()} kg m^2): not physical")
+            continue
+        moments = np.linalg.eigvalsh(inertia)
+        tol = 1e-9 * max(scale, 1e-12)
+        if moments[0] < -tol:
+            raise ValueError(f"{where} inertia is not positive (semi-)definite: principal moments "
+                             f"{' '.join(f'{x:.4g}' for x in moments)} kg m^2 (ixx..izz "
+                             f"{inertia[np.triu_indices(3)].tolist()}); not physical")
+        if moments[0] + moments[1] < moments[2] - tol:
+            raise ValueError(f"{where} principal moments {' '.join(f'{x:.4g}' for x in moments)} kg m^2 violate the "
+                             f"triangle inequality I1 + I2 >= I3 ({moments[0] + moments[1]:.4g} < {moments[2]:.4g}); "
+                             "not physical")
+
+
+def _massless_bodies(path: Path, model: pin.Model, names: Sequence[str], arm: Sequence[_UrdfJoint],
+                     links: Mapping[str, ET.Element], remove_bodies: Sequence[str]) -> list[str]:
+    """Notes (warnings) for the arm's links without ``<inertial>``; ``ValueError`` where such a link leaves a
+    moving body massless although it carries further joints of the arm (a silently massless link would make the
+    prior wrong). Links joined by fixed joints (frames such as ``tool0``) are not named: a frame without mass is
+    ordinary. ``remove_bodies`` makes a link massless on purpose.
+    """
+    notes = []
+    n = len(names)
+    for k, jt in enumerate(arm):
+        if jt.child in remove_bodies or jt.child not in links or _child(links[jt.child], "inertial") is not None:
+            continue
+        body_mass = float(model.inertias[k + 1].mass)
+        if body_mass <= 0 and k + 1 < n:
+            raise ValueError(f"{path}: link {jt.child!r} (moved by joint {jt.name!r}) has no <inertial> and nothing "
+                             f"fixed to it has mass, yet it carries joints {', '.join(names[k + 1:])}: the prior would "
+                             "be massless there; give it an <inertial> (or name it in remove_bodies to accept that)")
+        notes.append(f"link {jt.child!r} (moved by joint {jt.name!r}) has no <inertial>: massless in the prior"
+                     + (f" (its body keeps {body_mass:.4g} kg of the links fixed to it)" if body_mass > 0 else ""))
+    return notes
+
+
 def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None, name: str | None = None,
               qdd_max: Sequence[float] | float = DEFAULT_QDD_MAX,
               rotor_inertia: Sequence[float] | None = None, *, base_link: str | None = None,
@@ -634,12 +719,14 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
         if link != base:
             raise ValueError(f"{path}: tip_link {tip_link!r} is not below base_link {base!r}")
     locks: dict[str, float | None] = {}
+    reasons: dict[str, str] = {}  # why each joint is locked (named in the notes and in joint-count errors)
     if lock_joints is not None:
         items = lock_joints.items() if isinstance(lock_joints, Mapping) else ((k, None) for k in lock_joints)
         for k, v in items:
             if k not in joints:
                 raise ValueError(f"{path}: lock_joints names {k!r}, not a joint of this URDF; joints: {sorted(joints)}")
             locks[k] = None if v is None else float(v)
+            reasons[k] = "lock_joints"
     for jt in joints.values():
         if jt.name in dropped or jt.type == "fixed":
             continue
@@ -647,6 +734,9 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
         special = jt.type not in ("revolute", "continuous") or jt.mimic
         if off_chain or (special and lock_non_revolute):
             locks.setdefault(jt.name, None)
+            kind = ", ".join(([jt.type] if jt.type not in ("revolute", "continuous") else [])
+                             + (["mimic"] if jt.mimic else []))
+            reasons.setdefault(jt.name, "outside the base_link..tip_link chain" if off_chain else kind)
     # the XML Pinocchio reads: beyond-tip links dropped, removed inertias dropped, continuous -> unbounded revolute
     dropped_links = {joints[j].child for j in dropped}
     continuous = set()
@@ -686,16 +776,23 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
             locked.append((jname, float("nan")))
         lock_ids.append(jid)
     model = pin.buildReducedModel(full, sorted(lock_ids), q_ref) if lock_ids else full
+    locked_text = ", ".join(f"{nm} ({reasons.get(nm, 'locked')})" for nm, _ in locked)
+    moved = {k for k in links if k not in dropped_links and k not in remove_bodies and model.existFrame(k, pin.BODY)
+             and model.frames[model.getFrameId(k, pin.BODY)].parentJoint}
+    _check_inertials(path, {k: links[k] for k in moved})
     if model.nv == 0:
-        raise ValueError(f"{path}: URDF has no movable joint" + (" left after locking" if lock_ids else ""))
+        raise ValueError(f"{path}: URDF has no movable joint" + (f" left after locking {locked_text}" if lock_ids
+                                                                 else ""))
     _check_serial_revolute(model, str(path))
     n = model.nv
+    notes = [f"locked joint {nm!r} ({reasons.get(nm, 'locked')}) at {pos:g}" for nm, pos in locked]
     gain = np.ones(n) if drive_gain is None else np.asarray(drive_gain, dtype=float)
     if gain.shape != (n,):
         raise ValueError(f"drive_gain must have {n} entries for {path}, got {gain.shape}")
     qdd = np.broadcast_to(np.asarray(qdd_max, dtype=float), (n,)).copy()
     names = [model.names[j] for j in range(1, model.njoints)]
     arm = [joints[nm] for nm in names]
+    notes += _massless_bodies(path, model, names, arm, links, remove_bodies)
     trans = _transmissions(root)
     red = np.array([trans.get(nm, (None, None))[0] or np.nan for nm in names])
     if rotor_inertia is not None:
@@ -713,6 +810,20 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
     for k, nm in enumerate(names):
         if nm in continuous:
             q_min[k], q_max[k] = -np.inf, np.inf
+    qd_max = np.asarray(model.velocityLimit, dtype=float).copy()
+    tau_max = np.asarray(model.effortLimit, dtype=float).copy()
+    for k, jt in enumerate(arm):  # 0 (common in CAD exports) or absent: unspecified, no limit, and a note
+        unset = []
+        lim = _child(jt.elem, "limit")
+        for arr, attr in ((qd_max, "velocity"), (tau_max, "effort")):
+            if not (np.isfinite(arr[k]) and arr[k] > 0):
+                arr[k] = np.inf
+                unset.append(f"{attr}={'absent' if lim is None or lim.get(attr) is None else lim.get(attr)!r}")
+        if jt.name not in continuous and q_min[k] == q_max[k]:
+            q_min[k], q_max[k] = -np.inf, np.inf
+            unset.append(f"lower=upper={jt.lower:g}")
+        if unset:
+            notes.append(f"joint {jt.name!r}: URDF <limit> {' '.join(unset)} read as unspecified (no limit checked)")
     top = base if base is not None else roots[0]
     link_names = (roots[0] if len(roots) == 1 else top, *(jt.child for jt in arm))
     fixed = tuple((jt.name, jt.parent, jt.child) for jt in joints.values()
@@ -737,9 +848,9 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
         model=model,
         q_min=q_min,
         q_max=q_max,
-        qd_max=np.asarray(model.velocityLimit, dtype=float).copy(),
+        qd_max=qd_max,
         qdd_max=qdd,
-        tau_max=np.asarray(model.effortLimit, dtype=float).copy(),
+        tau_max=tau_max,
         drive_gain=gain,
         rotor_inertia=rotor,
         viscous=damping,
@@ -749,6 +860,8 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
         link_names=link_names,
         fixed_links=fixed,
         locked_joints=tuple(locked),
+        lock_reasons=tuple((nm, reasons.get(nm, "locked")) for nm, _ in locked),
+        notes=tuple(notes),
         body_boxes=None if np.all(np.isnan(boxes)) else boxes,
     )
 
@@ -825,7 +938,8 @@ def model_to_urdf(model: pin.Model, name: str, q_min: np.ndarray, q_max: np.ndar
         pl = model.jointPlacements[j]
         ET.SubElement(joint, "origin", xyz=_fmt(pl.translation), rpy=_fmt(pin.rpy.matrixToRpy(pl.rotation)))
         ET.SubElement(joint, "axis", xyz=_fmt(joint_axis(model, j)))
-        lim = dict(velocity=f"{qd_max[j - 1]:.17g}", effort=f"{tau_max[j - 1]:.17g}")
+        lim = {k: f"{v:.17g}" if np.isfinite(v) else "0"  # 0: unspecified, as read by from_urdf
+               for k, v in (("velocity", qd_max[j - 1]), ("effort", tau_max[j - 1]))}
         if not unbounded:
             lim = dict(lower=f"{q_min[j - 1]:.17g}", upper=f"{q_max[j - 1]:.17g}", **lim)
         ET.SubElement(joint, "limit", **lim)

@@ -49,6 +49,7 @@ from benchmark.data.schema import (
     check_drive_gains,
     check_finite,
     check_time,
+    check_time_unit,
     raise_or_repair,
 )
 
@@ -229,6 +230,8 @@ def validate_signals(file: str, rows: np.ndarray, t: np.ndarray, q: np.ndarray, 
     Time and continuity are checked on the rows that passed the per-row checks, so one bad row is one defect.
     """
     n = q.shape[1]
+    if max_gap is not None:
+        check_time_unit(t, file, max_gap)  # stamps in ms would otherwise be a "jump forward" on every row
     defects = list(pre)
     jn = [f"{p}{j + 1}" for p in ("q",) for j in range(n)]
     groups = [("t", t[:, None], ["t"]), ("q", q, jn), ("qd", qd, [f"qd{j + 1}" for j in range(n)])]
@@ -353,14 +356,17 @@ def read_parquet_columns(path: str | os.PathLike) -> tuple[list[str], np.ndarray
     return names, data, rows, defects
 
 
-def check_columns(file: str, names: Sequence[str], n: int, robot_name: str = "") -> None:
+def check_columns(file: str, names: Sequence[str], n: int, robot_name: str = "", joints: str = "") -> None:
     """Schema columns for an ``n``-joint robot: :class:`BadInputError` naming the offending columns.
 
     Refused: joint columns numbered beyond ``n`` (or 0) -- the data is of another arm, or the URDF the wrong one;
-    a current or torque group present only in part; missing ``t``, ``q1..qn``, ``qd1..qdn`` or both of
-    ``i1..in`` / ``tau1..taun``.
+    a current or torque group present only in part; missing ``t``, ``q1..qn``, ``qd1..qdn`` (each missing column
+    named) or both of ``i1..in`` / ``tau1..taun``. ``joints`` (:meth:`identification.robot.RobotModel.describe_joints`)
+    names the robot's joints and the joints locked when loading it, so a count mismatch says where it comes from.
     """
     robot = f"robot {robot_name!r}" if robot_name else "the robot"
+    if joints:
+        robot += f" ({joints})"
     schema = f"schema: t, q1..q{n}, qd1..qd{n}, i1..i{n} and/or tau1..tau{n}"
     beyond = [s for s in names if (m := _JOINT_COLUMN.match(s)) and not 1 <= int(m.group(2)) <= n]
     if beyond:
@@ -374,8 +380,8 @@ def check_columns(file: str, names: Sequence[str], n: int, robot_name: str = "")
             lack = [f"{prefix}{j + 1}" for j in range(n) if f"{prefix}{j + 1}" not in present]
             raise BadInputError(f"{file}: {what} columns incomplete: {have} present, {lack} missing for the {n} "
                                 f"joints of {robot} ({schema})")
-    missing = [k for k, ok in (("t", "t" in present), ("q", _cols(names, "q", n) is not None),
-                               ("qd", _cols(names, "qd", n) is not None)) if not ok]
+    missing = ([] if "t" in present else ["t"]) + [f"{p}{j + 1}" for p in ("q", "qd") for j in range(n)
+                                                   if f"{p}{j + 1}" not in present]
     if _cols(names, "i", n) is None and _cols(names, "tau", n) is None:
         missing.append(f"i1..i{n} or tau1..tau{n}")
     if missing:
@@ -404,7 +410,8 @@ def load_table(path: str | os.PathLike, robot, repair: bool = False, meta: ClipM
         names, data, rows, pre = read_parquet_columns(path)
     else:
         names, data, rows, pre = read_csv_rows(path, header=True)
-    check_columns(file, names, n, getattr(robot, "name", ""))
+    check_columns(file, names, n, getattr(robot, "name", ""),
+                  joints=robot.describe_joints() if hasattr(robot, "describe_joints") else "")
     required = {"t": [names.index("t")], "q": _cols(names, "q", n), "qd": _cols(names, "qd", n)}
     cur_idx, tau_idx = _cols(names, "i", n), _cols(names, "tau", n)
     ti = required["t"][0]

@@ -132,3 +132,75 @@ def prepare(clip: Clip, filter: str = "causal", gain: np.ndarray | None = None,
     return Prepared(t=np.asarray(clip.t, float), q=np.asarray(clip.q, float), qd=np.asarray(clip.qd, float),
                     qdd=qdd, tau=tau, filter=filter, cutoff_hz=cutoff_hz, name=clip.meta.name,
                     tau_true=clip.extra.get("tau_true"))
+
+
+# --- resampling ----------------------------------------------------------------------------------------------------
+#: anti-alias filter of :func:`resample`: elliptic (Cauer) low-pass of this order, ...
+RESAMPLE_ORDER = 8
+#: ... pass-band ripple [dB] (0.1 % in amplitude), minimum stop-band attenuation [dB] (0.1 %), ...
+RESAMPLE_RIPPLE_DB = 0.01
+RESAMPLE_STOP_DB = 60.0
+#: ... and the pass-band edge at this fraction of the new Nyquist frequency (0.4 x the new rate)
+RESAMPLE_CUTOFF = 0.8
+
+
+def resample(t: np.ndarray, x: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Signals ``x`` (T, ...) at times ``t`` [s] resampled to ``rate_hz`` [Hz], below their own rate.
+
+    Anti-alias filter first: a causal elliptic low-pass (``scipy.signal.ellip``, order :data:`RESAMPLE_ORDER`,
+    second-order sections started at rest on the first sample) whose pass band ends at :data:`RESAMPLE_CUTOFF` x the
+    new Nyquist frequency: the band keeps its amplitude (ripple :data:`RESAMPLE_RIPPLE_DB` dB) and every tone that
+    would alias into it (above ``rate_hz`` - cut-off) is attenuated by at least :data:`RESAMPLE_STOP_DB` dB.
+    Causal, like the hardware filter of a sensor sampled at the lower rate: no sample takes anything from later
+    samples (the forecast task stays honest). Every signal of a clip gets the same filter, so the same delay (at
+    24 Hz: 67-70 ms from 0.5 to 2 Hz, about 0.65 / cut-off). Then the filtered signal is interpolated linearly at
+    ``t[0] + k / rate_hz``. Irregular time stamps first go through a uniform grid at the median step (linear
+    interpolation).
+
+    Returns ``(t_new [s], x_new)``. ``ValueError`` when ``rate_hz`` is not below the signals' rate.
+    """
+    t = np.asarray(t, float)
+    x = np.asarray(x, float)
+    if t.shape[0] < 2:
+        raise ValueError(f"resampling needs at least 2 samples, got {t.shape[0]}")
+    dt = float(np.median(np.diff(t)))
+    fs = 1.0 / dt
+    if not (np.isfinite(rate_hz) and 0 < rate_hz < fs * (1 - 1e-9)):
+        raise ValueError(f"resample rate {rate_hz:g} Hz must be > 0 and below the signal's rate {fs:.6g} Hz")
+    flat = x.reshape(x.shape[0], -1)
+    if _is_uniform(t):
+        grid, xg = t, flat
+    else:
+        grid = np.arange(t[0], t[-1] + 0.5 * dt, dt)
+        xg = np.column_stack([np.interp(grid, t, flat[:, j]) for j in range(flat.shape[1])])
+    sos = scipy.signal.ellip(RESAMPLE_ORDER, RESAMPLE_RIPPLE_DB, RESAMPLE_STOP_DB, RESAMPLE_CUTOFF * rate_hz / 2,
+                             fs=fs, output="sos")
+    zi = scipy.signal.sosfilt_zi(sos)[:, :, None] * xg[0][None, None, :]
+    y, _ = scipy.signal.sosfilt(sos, xg, axis=0, zi=zi)
+    t_new = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1) / rate_hz
+    out = np.column_stack([np.interp(t_new, grid, y[:, j]) for j in range(y.shape[1])])
+    return t_new, out.reshape((t_new.shape[0],) + x.shape[1:])
+
+
+def resample_clip(clip: Clip, rate_hz: float) -> Clip:
+    """``clip`` resampled to ``rate_hz`` [Hz] (:func:`resample`): ``q``, ``qd``, ``tau``, ``current`` and every
+    per-sample extra (``qdd``, ``tau_true``, ...) through the same filter; ``meta.extra["resampled_from_hz"]``
+    records the clip's own rate (the median step's)."""
+    from dataclasses import replace
+
+    T = len(clip)
+    names = ["q", "qd"] + [k for k in ("tau", "current") if getattr(clip, k) is not None]
+    extras = [k for k, v in clip.extra.items() if np.ndim(v) >= 1 and np.shape(v)[0] == T]
+    cols = [np.asarray(getattr(clip, k), float).reshape(T, -1) for k in names]
+    cols += [np.asarray(clip.extra[k], float).reshape(T, -1) for k in extras]
+    widths = [c.shape[1] for c in cols]
+    t_new, y = resample(clip.t, np.hstack(cols), rate_hz)
+    parts = np.split(y, np.cumsum(widths)[:-1], axis=1)
+    shaped = {}
+    for k, part in zip(names + extras, parts):
+        ref = getattr(clip, k) if k in names else clip.extra[k]
+        shaped[k] = part.reshape((t_new.shape[0],) + np.shape(ref)[1:])
+    meta = replace(clip.meta, extra={**clip.meta.extra,
+                                     "resampled_from_hz": float(1.0 / np.median(np.diff(clip.t)))})
+    return replace(clip, t=t_new, meta=meta, **{k: shaped[k] for k in names},
+                   extra={**clip.extra, **{k: shaped[k] for k in extras}})

@@ -153,6 +153,25 @@ def check_time(t: np.ndarray, rows: np.ndarray, file: str, name: str = "t", max_
     return out
 
 
+def check_time_unit(t: np.ndarray, file: str, max_step: float, name: str = "t") -> None:
+    """:class:`BadInputError` when the median forward step of ``t`` exceeds ``max_step`` [s]: time stamps in ms or
+    us, not s (else every row would be reported as a jump forward). The message names the column and the step the
+    stamps would mean in ms (or us)."""
+    t = np.asarray(t, float)
+    d = np.diff(t[np.isfinite(t)])
+    d = d[d > 0]
+    if d.size < 2:
+        return
+    step = float(np.median(d))
+    if step <= max_step:
+        return
+    unit, scale = ("milliseconds", 1e3) if step < 1e3 else ("microseconds", 1e6)
+    real_ms = step / scale * 1e3
+    raise BadInputError(f"{file}: column {name!r}: the median time step is {step:.6g}, longer than {max_step:g} s; "
+                        f"{name} must be in seconds [s] -- it looks like {unit} (a step of {real_ms:.6g} ms, "
+                        f"{scale / step:.6g} Hz): divide the column by {scale:g}")
+
+
 def check_continuity(t: np.ndarray, q: np.ndarray, rows: np.ndarray, file: str, names: Sequence[str],
                      qd_max: np.ndarray, factor: float = 2.0, slack: float = 0.02, look: int = 10) -> list[Defect]:
     """Position jumps no velocity within limits explains: ``|q_k - q_prev| > factor qd_max dt + slack`` [rad].
@@ -226,9 +245,17 @@ def raise_or_repair(defects: Sequence[Defect], n_rows: int, row_numbers: np.ndar
         shown = "\n  ".join(str(d) for d in defects[:MAX_DEFECTS_IN_MESSAGE])
         more = len(defects) - MAX_DEFECTS_IN_MESSAGE
         rows = sorted({d.row for d in defects})
-        msg = (f"{file}: {len(defects)} bad value(s) in {len(rows)} row(s):\n  {shown}"
-               + (f"\n  ... and {more} more" if more > 0 else "")
-               + "\n(pass repair=True / --repair to drop these rows; every dropped row is reported)")
+        first = defects[0]
+        kept = n_rows - len(rows)
+        if kept >= 2:
+            hint = (f"pass repair=True / --repair (a dataset manifest: \"repair\": true) to drop these {len(rows)} of "
+                    f"{n_rows} rows; every dropped row is reported")
+        else:
+            hint = (f"repair cannot help: it would drop {len(rows)} of {n_rows} rows, leaving {kept}; check the "
+                    "column units, the robot's limits (URDF <limit>) and that the file is of this robot")
+        msg = (f"{file}: {len(defects)} bad value(s) in {len(rows)} row(s), first row {first.row}, field "
+               f"{first.field!r} = {first.value}: {first.reason} ({hint})\n  {shown}"
+               + (f"\n  ... and {more} more" if more > 0 else ""))
         raise BadInputError(msg, defects)
     dropped = sorted({d.row for d in defects})
     keep = ~np.isin(row_numbers, np.asarray(dropped, dtype=row_numbers.dtype))

@@ -32,6 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -48,14 +49,18 @@ VAL_MODES = ("clip", "block")
 SUPPORTED_ORDER = 2  # benchmark.data.preprocess.FILTER_ORDER
 FORMAT_VERSION = 1
 
-TOP_KEYS = ("format", "name", "label", "description", "simulated", "rate_hz", "robot", "acceleration", "validation",
-            "repair", "clips", "splits")
+TOP_KEYS = ("format", "name", "label", "description", "simulated", "rate_hz", "resample_hz", "robot", "acceleration",
+            "validation", "repair", "clips", "splits")
 ROBOT_KEYS = ("urdf", "name", "drive_gains", "lock_joints", "base_link", "tip_link", "remove_bodies")
 ACCEL_KEYS = ("cutoff_hz", "order")
 VALIDATION_KEYS = ("by", "fraction")
 CLIP_KEYS = ("file", "name", "role", "speed_pct", "load_kg")
 SPLIT_KEYS = ("title", "train", "test", "validation")
 RULE_KEYS = ("role", "speed_pct", "load_kg")
+
+
+#: how resampled clips were made, for the log, the summary and the identification text
+RESAMPLE_TEXT = "causal elliptic anti-alias filter, benchmark.data.preprocess.resample"
 
 
 class ManifestError(ConfigError):
@@ -120,7 +125,7 @@ class Manifest:
     label: str
     description: str
     simulated: bool
-    rate_hz: float  # Hz
+    rate_hz: float  # Hz, the files' rate
     urdf: Path
     robot_name: str | None
     drive_gains: tuple[float, ...] | None  # Nm/A; None: 1 (the files hold torque)
@@ -135,6 +140,12 @@ class Manifest:
     repair: bool
     clips: tuple[ClipSpec, ...]
     splits: dict[str, SplitSpec] = field(default_factory=dict)
+    resample_hz: float | None = None  # Hz; None: the files' rate is used
+
+    @property
+    def run_rate_hz(self) -> float:
+        """The rate the run uses [Hz]: ``resample_hz`` where given, else ``rate_hz``."""
+        return self.rate_hz if self.resample_hz is None else self.resample_hz
 
     def clip(self, name: str) -> ClipSpec:
         return next(c for c in self.clips if c.name == name)
@@ -247,6 +258,20 @@ class _Checker:
         raise self.error(f"{where}{key}", f"= {v!r}: expected a number or an inclusive range [low, high]")
 
 
+def _folder_file(ck: _Checker, root: Path, rel: str, key: str) -> Path:
+    """``root / rel`` when ``rel`` is a relative path that stays inside the folder and names a file; else the
+    error naming ``key`` (an absolute path or ``..`` out of the folder would make the folder's data id, and what
+    travels with it, incomplete)."""
+    inside = os.path.normpath(rel)
+    if Path(rel).is_absolute() or inside == os.pardir or inside.startswith(os.pardir + os.sep):
+        raise ck.error(key, f"= {rel!r}: must be a path inside the dataset folder {root} (relative, not leaving "
+                            "it with '..')")
+    path = root / rel
+    if not path.is_file():
+        raise ck.error(key, f"= {rel!r}: no such file {path}")
+    return path
+
+
 def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
     """Check ``raw`` (the content of ``file`` in the folder ``root``) and return the :class:`Manifest`.
 
@@ -280,9 +305,12 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
     rob = ck.keys(raw["robot"], "robot", ROBOT_KEYS)
     urdf_rel = ck.string(rob, "urdf", "robot.", required=True)
     assert urdf_rel is not None
-    urdf = root / urdf_rel
-    if not urdf.is_file():
-        raise ck.error("robot.urdf", f"= {urdf_rel!r}: no such file {urdf}")
+    urdf = _folder_file(ck, root, urdf_rel, "robot.urdf")
+    resample = ck.number(raw, "resample_hz", "", lo=0.0, strict=True)
+    if resample is not None and not resample < rate:
+        raise ck.error("resample_hz", f"= {resample:g} Hz: must be below 'rate_hz' = {rate:g} Hz (resampling "
+                                      "lowers the rate; leave it out to keep the files' rate)")
+    run_rate = rate if resample is None else resample
     gains = rob.get("drive_gains")
     if gains is not None:
         vals = gains if isinstance(gains, list) else [gains]
@@ -307,9 +335,10 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
     # acceleration filter
     acc = ck.keys(raw.get("acceleration", {}), "acceleration", ACCEL_KEYS)
     cutoff = ck.number(acc, "cutoff_hz", "acceleration.", lo=0.0, strict=True)
-    if cutoff is not None and cutoff >= rate / 2:
+    if cutoff is not None and cutoff >= run_rate / 2:
         raise ck.error("acceleration.cutoff_hz", f"= {cutoff:g} Hz: must be below the Nyquist frequency "
-                                                 f"rate_hz / 2 = {rate / 2:g} Hz")
+                                                 f"{'resample_hz' if resample else 'rate_hz'} / 2 = {run_rate / 2:g} "
+                                                 "Hz")
     order = acc.get("order", SUPPORTED_ORDER)
     if order != SUPPORTED_ORDER or isinstance(order, bool):
         raise ck.error("acceleration.order", f"= {order!r}: only {SUPPORTED_ORDER} is supported (the Butterworth "
@@ -327,13 +356,19 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
         raise ck.error("clips", "is missing or empty: expected a list of {file, role, speed_pct, load_kg}")
     clips: list[ClipSpec] = []
     names: dict[str, int] = {}
+    files: dict[Path, int] = {}  # resolved path -> clip index: a file is one clip (no leak under another name)
     for k, c in enumerate(clips_raw):
         where = f"clips[{k}]."
         ck.keys(c, f"clips[{k}]", CLIP_KEYS)
         f = ck.string(c, "file", where, required=True)
         assert f is not None
-        if not (root / f).is_file():
-            raise ck.error(f"{where}file", f"= {f!r}: no such file {root / f}")
+        real = _folder_file(ck, root, f, f"{where}file").resolve()
+        if real in files:
+            j = files[real]
+            raise ck.error(f"{where}file", f"= {f!r} is the same file as clips[{j}].file = {clips[j].file!r} (clip "
+                                           f"{clips[j].name!r}); a file is one clip (to use a clip in another part, "
+                                           "name it in the split's list)")
+        files[real] = k
         nm = ck.string(c, "name", where, default=Path(f).stem) or Path(f).stem
         if nm in names:
             raise ck.error(f"{where}name", f"= {nm!r}: duplicated (clips[{names[nm]}] has it too); names are unique")
@@ -386,7 +421,7 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
                     drive_gains=gains, lock_joints=locks, base_link=ck.string(rob, "base_link", "robot."),
                     tip_link=ck.string(rob, "tip_link", "robot."), remove_bodies=tuple(remove), cutoff_hz=cutoff,
                     order=int(order), val_by=val_by, val_fraction=frac, repair=repair, clips=tuple(clips),
-                    splits=splits)
+                    splits=splits, resample_hz=resample)
 
 
 def select(clips: tuple[ClipSpec, ...] | list[ClipSpec], part: tuple[str, ...] | Rule) -> list[str]:
@@ -450,8 +485,8 @@ class FolderDataset(Dataset):
         qdd = list(self._qdd_given) if self._clips is not None else [
             c.name for c in m.clips if "qdd1" in _column_names(m.root / c.file)]
         return {"name": self.name, "dataset": m.name, "simulated": self.simulated, "label": self.label,
-                "path": str(self.root), "manifest": str(self.manifest_path), "rate_hz": m.rate_hz,
-                "qdd_given": qdd}
+                "path": str(self.root), "manifest": str(self.manifest_path), "rate_hz": m.run_rate_hz,
+                "recorded_rate_hz": m.rate_hz, "resample_hz": m.resample_hz, "qdd_given": qdd}
 
     # --- the protocol ------------------------------------------------------------------------------------------
     def robot(self, cfg: dict | None = None):
@@ -471,7 +506,8 @@ class FolderDataset(Dataset):
                     g = np.full(robot.n, g[0])
                 if g.size != robot.n:
                     raise ManifestError(f"{m.file}: key 'robot.drive_gains' has {g.size} values, the robot of "
-                                        f"{m.urdf.name} has {robot.n} joints (one per joint, or one for all) [Nm/A]")
+                                        f"{m.urdf.name} has {robot.describe_joints()} (one gain per joint, or one "
+                                        "for all) [Nm/A]")
                 robot = replace(robot, drive_gain=g)
             self._robot = robot
         return self._robot
@@ -484,7 +520,8 @@ class FolderDataset(Dataset):
         return "", sp.title if sp else name
 
     def rate_hz(self, cfg: dict) -> float:
-        return self.manifest.rate_hz
+        """The run's rate [Hz]: the manifest's ``resample_hz`` where given, else its ``rate_hz``."""
+        return self.manifest.run_rate_hz
 
     def cutoff_hz(self, cfg: dict) -> float:
         """The manifest's ``acceleration.cutoff_hz`` [Hz], else the config's ``preprocess.cutoff_hz``."""
@@ -493,9 +530,9 @@ class FolderDataset(Dataset):
 
     def check_config(self, cfg: dict) -> None:
         cut = self.cutoff_hz(cfg)
-        if cut >= self.manifest.rate_hz / 2:
+        if cut >= self.manifest.run_rate_hz / 2:
             raise ConfigError(f"config key 'preprocess.cutoff_hz' = {cut:g} Hz: must be below the Nyquist frequency "
-                              f"{self.manifest.rate_hz / 2:g} Hz of dataset {self.manifest.file} (or set "
+                              f"{self.manifest.run_rate_hz / 2:g} Hz of dataset {self.manifest.file} (or set "
                               "'acceleration.cutoff_hz' in the manifest)")
 
     def noise_free_torque(self, clip) -> np.ndarray | None:
@@ -508,14 +545,18 @@ class FolderDataset(Dataset):
     # --- loading -------------------------------------------------------------------------------------------------
     def clips(self, log=print) -> dict:
         """Every clip of the manifest (name -> :class:`benchmark.data.schema.Clip`), loaded once and checked: the
-        generic schema, the sample rate, drive gains where a file holds current only."""
+        generic schema, the sample rate, drive gains where a file holds current only; resampled to ``resample_hz``
+        where the manifest gives it (:func:`benchmark.data.preprocess.resample_clip`)."""
         if self._clips is not None:
             return self._clips
+        from benchmark.data.preprocess import resample_clip
         from benchmark.data.schema import BadInputError, ClipMeta
         from benchmark.identify_cli import load_clip
 
         m = self.manifest
         robot = self.robot()
+        for note in robot.notes:  # locked joints, unspecified limits, links without <inertial>
+            log(f"{m.urdf.name}: {note}")
         out = {}
         for spec in m.clips:
             path = m.root / spec.file
@@ -528,6 +569,8 @@ class FolderDataset(Dataset):
                 if abs(dt * m.rate_hz - 1.0) > 0.02:
                     raise BadInputError(f"{path}: median time step {dt:.6g} s ({1 / dt:.4g} Hz), but {m.file} key "
                                         f"'rate_hz' = {m.rate_hz:g} Hz")
+            if m.resample_hz is not None:
+                clip = resample_clip(clip, m.resample_hz)
             if "qdd" in clip.extra:
                 self._qdd_given.append(spec.name)
             out[spec.name] = clip
@@ -535,8 +578,51 @@ class FolderDataset(Dataset):
             log(f"{m.name}: qdd columns given in {len(self._qdd_given)} clip(s) ({', '.join(self._qdd_given)}): "
                 "they are the acceleration there, used instead of differentiating the velocity (every task, no "
                 "filter)")
+        if m.resample_hz is not None:
+            log(f"{m.name}: every clip resampled from {m.rate_hz:g} Hz to {m.resample_hz:g} Hz ({RESAMPLE_TEXT})")
         self._clips = out
         return out
+
+    def _identification_clips(self, cfg: dict, clips: dict) -> tuple[list, list, list[str]]:
+        """``(identification clips, validation clips, notes)`` of the identification stage: the roles, else the
+        default split's training / test clips (the notes say so)."""
+        m = self.manifest
+        ident = [c for c in clips.values() if c.meta.role == "identification"]
+        valid = [c for c in clips.values() if c.meta.role == "validation"]
+        default = self.default_split(cfg)
+        notes = []
+        if not ident:
+            ident = [clips[n] for n in select(m.clips, m.splits[default].train)]
+            notes.append(f"no identification clips in the manifest: identified on the training clips of split "
+                         f"{default!r}")
+        if not valid:
+            valid = [clips[n] for n in select(m.clips, m.splits[default].test)]
+            notes.append(f"no validation clips in the manifest: validated on the test clips of split {default!r}")
+        return ident, valid, notes
+
+    def _check_identification(self, cfg: dict, clips: dict) -> None:
+        """Enough identification samples for every variant of the identification stage (``BadInputError``
+        naming the clips' files otherwise), checked with the dataset, before any stage runs."""
+        from benchmark.data.schema import BadInputError
+        from benchmark.stages.identification import VARIANTS
+        from identification.friction import friction_model
+        from identification.identify import Layout
+        from identification.regressor import DEFAULT_COULOMB_EPS
+
+        n = self.robot().n
+        ident, valid, _ = self._identification_clips(cfg, clips)
+        label, p = max(((lbl, Layout(n, friction_model(f)[0], False, DEFAULT_COULOMB_EPS).p)
+                        for lbl, _, f in VARIANTS), key=lambda x: x[1])
+        rows = sum(len(c) for c in ident)
+        if rows * n < p:
+            files = ", ".join(f"{c.meta.source} ({len(c)} samples)" for c in ident)
+            raise BadInputError(f"{files}: the identification clips hold {rows} samples x {n} joints < the {p} "
+                                f"parameters of {label}; the identification stage needs at least {-(-p // n)} "
+                                "samples (many more to identify anything)")
+        short = [c for c in valid if len(c) < 2]
+        if short:
+            raise BadInputError(f"{short[0].meta.source}: validation clip {short[0].meta.name!r} has {len(short[0])} "
+                                "sample(s); the identification stage scores on at least 2")
 
     def _prepared_if_given(self, clip):
         """A clip with ``qdd`` columns as an already prepared clip (its acceleration used as given), else as is."""
@@ -582,10 +668,21 @@ class FolderDataset(Dataset):
         return out
 
     def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:
+        """Every file checked (the run calls this before it takes its lock): no two clips with the same content,
+        every clip in the schema, every split and the identification stage's clips usable."""
         m = self.manifest
-        splits = self.build_splits(cfg, log)
-        log(f"{m.name} ({self.label}): {len(m.clips)} clips; " + "; ".join(v.describe() for v in splits.values()))
         files = {c.name: _file_digest(m.root / c.file) for c in m.clips}
+        seen: dict[str, int] = {}
+        for k, c in enumerate(m.clips):
+            j = seen.setdefault(files[c.name], k)
+            if j != k:
+                raise ManifestError(f"{m.file}: key 'clips[{k}].file' = {c.file!r} has the same content as "
+                                    f"clips[{j}].file = {m.clips[j].file!r} (sha256 {files[c.name]}): one recording in "
+                                    "two clips could put it on both sides of a split; keep one (see docs/datasets.md)")
+        splits = self.build_splits(cfg, log)
+        if cfg["identification"]["enabled"]:
+            self._check_identification(cfg, self.clips(log))
+        log(f"{m.name} ({self.label}): {len(m.clips)} clips; " + "; ".join(v.describe() for v in splits.values()))
         key = {"manifest": read_manifest(m.file), "files": files, "urdf": _file_digest(m.urdf),
                "val_by": {n: s.val_mode for n, s in splits.items()}}
         return splits, config_hash(key)
@@ -603,7 +700,9 @@ class FolderDataset(Dataset):
         lines.append(f"robot {robot.name} from {m.urdf.name}: {robot.n} joints ({', '.join(robot.joint_names)})"
                      + (f", locked {dict(robot.locked_joints)}" if robot.locked_joints else "")
                      + f"; drive gains [Nm/A] {' '.join(f'{g:g}' for g in robot.drive_gain)}")
-        lines.append(f"sample rate {m.rate_hz:g} Hz; acceleration: Butterworth order {m.order} low-pass at {cut:g} Hz "
+        rate = (f"sample rate {m.rate_hz:g} Hz" if m.resample_hz is None else
+                f"recorded at {m.rate_hz:g} Hz, resampled to {m.resample_hz:g} Hz ({RESAMPLE_TEXT})")
+        lines.append(f"{rate}; acceleration: Butterworth order {m.order} low-pass at {cut:g} Hz "
                      f"({'manifest' if m.cutoff_hz is not None else 'config preprocess.cutoff_hz'}) + difference"
                      + (f"; qdd columns given (used as is) in {', '.join(self._qdd_given)}" if self._qdd_given else ""))
         tau_true = [n for n, c in clips.items() if "tau_true" in c.extra]
@@ -629,18 +728,9 @@ class FolderDataset(Dataset):
         clips = self.clips(runner.log)
         robot = runner.robot
         cut = self.cutoff_hz(cfg)
-        ident = [c for c in clips.values() if c.meta.role == "identification"]
-        valid = [c for c in clips.values() if c.meta.role == "validation"]
-        default = self.default_split(cfg)
-        notes = []
-        if not ident:
-            sp = m.splits[default]
-            ident = [clips[n] for n in select(m.clips, sp.train)]
-            notes.append(f"no identification clips in the manifest: identified on the training clips of split "
-                         f"{default!r}")
-        if not valid:
-            valid = [clips[n] for n in select(m.clips, m.splits[default].test)]
-            notes.append(f"no validation clips in the manifest: validated on the test clips of split {default!r}")
+        ident, valid, notes = self._identification_clips(cfg, clips)
+        if m.resample_hz is not None:
+            notes.append(f"every clip resampled from {m.rate_hz:g} Hz to {m.resample_hz:g} Hz ({RESAMPLE_TEXT})")
         train = samples_of(ident, "zero_phase", cut)
         val = samples_of(valid, "zero_phase", cut)
         header = [f"{self.label}. Identification on the identification clips, validation on the validation clips "
