@@ -736,7 +736,8 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
             locks.setdefault(jt.name, None)
             kind = ", ".join(([jt.type] if jt.type not in ("revolute", "continuous") else [])
                              + (["mimic"] if jt.mimic else []))
-            reasons.setdefault(jt.name, "outside the base_link..tip_link chain" if off_chain else kind)
+            why = "outside the base_link..tip_link chain" if off_chain else kind
+            reasons[jt.name] = why + (", in lock_joints" if jt.name in reasons else "")
     # the XML Pinocchio reads: beyond-tip links dropped, removed inertias dropped, continuous -> unbounded revolute
     dropped_links = {joints[j].child for j in dropped}
     continuous = set()

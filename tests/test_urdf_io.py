@@ -191,6 +191,119 @@ def test_bad_names_and_unlocked_prismatic_are_clear_errors(arm_path):
         from_urdf(arm_path, base_link="base", lock_non_revolute=False)
 
 
+# --- priors that cannot be physical, links without <inertial>, unspecified limits ------------------------------------
+def _with(text: str, old: str, new: str) -> str:
+    assert text.count(old) == 1, old
+    return text.replace(old, new)
+
+
+@pytest.mark.parametrize("old,new,match", [
+    pytest.param('<link name="fore"><inertial><origin xyz="0.1 0 0.1"/><mass value="2.0"/>',
+                 '<link name="fore"><inertial><origin xyz="0.1 0 0.1"/><mass value="-3.59"/>',
+                 r"link 'fore': <inertial> mass -3.59 kg: a mass must be a finite number >= 0", id="negative mass"),
+    pytest.param('<mass value="3.0"/><inertia ixx="0.01" iyy="0.01"',
+                 '<mass value="3.0"/><inertia ixx="-0.01" iyy="0.01"',
+                 r"link 'upper': <inertial> inertia is not positive \(semi-\)definite", id="not definite"),
+    pytest.param('0.1 0.1 0.1"/></geometry></collision><inertial><origin xyz="0 0 0.1"/><mass value="1.0"/>'
+                 '<inertia ixx="0.01" iyy="0.01" izz="0.01"', '0.1 0.1 0.1"/></geometry></collision><inertial>'
+                 '<origin xyz="0 0 0.1"/><mass value="1.0"/><inertia ixx="0.01" iyy="0.01" izz="0.05"',
+                 r"link 'wrist': <inertial> principal moments .* violate the triangle inequality", id="triangle"),
+    pytest.param('<link name="flange"><inertial><origin xyz="0 0 0.01"/><mass value="0.2"/>'
+                 '<inertia ixx="0.01"', '<link name="flange"><inertial><origin xyz="0 0 0.01"/><mass value="0"/>'
+                 '<inertia ixx="0.01"', r"link 'flange': <inertial> has mass 0 kg but a non-zero inertia",
+                 id="massless with inertia"),
+])
+def test_priors_that_cannot_be_physical_are_refused_naming_the_link(tmp_path, old, new, match):
+    path = tmp_path / "bad.urdf"
+    path.write_text(_with(arm_urdf(), old, new))
+    with pytest.raises(ValueError, match=match) as info:
+        from_urdf(path, base_link="base")
+    assert str(path) in str(info.value)
+
+
+def test_inertials_off_the_moving_bodies_are_not_checked(tmp_path):
+    """A link fixed to the ground (or beyond the tip, or removed) never reaches the prior."""
+    text = _with(arm_urdf(), '<link name="torso"><inertial><origin xyz="0 0 0.1"/><mass value="5.0"/>',
+                 '<link name="torso"><inertial><origin xyz="0 0 0.1"/><mass value="-5.0"/>')
+    path = tmp_path / "ground.urdf"
+    path.write_text(text)
+    assert from_urdf(path, base_link="base").n == 3  # torso is above the base: ground
+    text = _with(arm_urdf(), '<origin xyz="0 0.02 0.05"/><mass value="1.0"/>',
+                 '<origin xyz="0 0.02 0.05"/><mass value="-1.0"/>')
+    path.write_text(text)
+    assert from_urdf(path, base_link="base", remove_bodies=["tool"]).n == 3
+    with pytest.raises(ValueError, match="link 'tool'"):
+        from_urdf(path, base_link="base")
+
+
+def _strip_inertial(text: str, name: str) -> str:
+    import re
+
+    out, k = re.subn(rf'(<link name="{name}">(?:<collision>.*?</collision>)?)<inertial>.*?</inertial>', r"\1", text)
+    assert k == 1
+    return out
+
+
+def test_links_without_inertial_warn_or_refuse_where_they_carry_joints(tmp_path):
+    path = tmp_path / "noinertial.urdf"
+    # a middle link of the arm: its body would be massless yet it carries j3 -> refused, naming it
+    path.write_text(_strip_inertial(arm_urdf(), "fore"))
+    with pytest.raises(ValueError, match=r"link 'fore' \(moved by joint 'j2'\) has no <inertial>.*carries joints j3"):
+        from_urdf(path, base_link="base")
+    robot = from_urdf(path, base_link="base", remove_bodies=["fore"])  # said on purpose: accepted
+    assert robot.model.inertias[2].mass == 0
+    # the last link: its body keeps the mass of the flange, tool and finger fixed to it -> a warning naming it
+    path.write_text(_strip_inertial(arm_urdf(), "wrist"))
+    robot = from_urdf(path, base_link="base")
+    note = [s for s in robot.notes if "'wrist'" in s]
+    assert note and "no <inertial>" in note[0] and "1.3 kg" in note[0], robot.notes
+    # a frame without mass, joined by a fixed joint (tool0, flange), is ordinary: no note
+    path.write_text(_strip_inertial(arm_urdf(), "flange"))
+    assert not [s for s in from_urdf(path, base_link="base").notes if "inertial" in s]
+
+
+def test_locked_joints_are_named_with_the_reason(arm_path):
+    robot = from_urdf(arm_path, base_link="base", lock_joints=["j3"])
+    why = dict(robot.lock_reasons)
+    assert why["finger_joint"] == "prismatic" and why["j3"] == "lock_joints"
+    assert why["torso_joint"] == "outside the base_link..tip_link chain"
+    assert any("locked joint 'finger_joint' (prismatic)" in s for s in robot.notes)
+    text = robot.describe_joints()
+    assert text.startswith("2 joints (j1, j2); locked:") and "finger_joint (prismatic) at 0.01" in text
+
+
+def test_zero_limits_mean_unspecified_with_a_note(tmp_path, rng):
+    """CAD exports write effort="0" velocity="0": no limit (inf), a note naming the joint, data accepted."""
+    from benchmark.data.generic import load_table
+
+    text = _with(arm_urdf(), '<joint name="j3" type="revolute"><parent link="fore"/><child link="wrist"/>'
+                 '<origin xyz="0 0 0.3" rpy="0.1 0 0.2"/><axis xyz="1 0 0"/><limit lower="-2" upper="2" effort="50" '
+                 'velocity="2"/>', '<joint name="j3" type="revolute"><parent link="fore"/><child link="wrist"/>'
+                 '<origin xyz="0 0 0.3" rpy="0.1 0 0.2"/><axis xyz="1 0 0"/><limit lower="0" upper="0" effort="0" '
+                 'velocity="0"/>')
+    path = tmp_path / "cad.urdf"
+    path.write_text(text)
+    robot = from_urdf(path, base_link="base")
+    assert robot.qd_max[2] == np.inf and robot.tau_max[2] == np.inf and robot.q_min[2] == -np.inf
+    assert np.isfinite(robot.qd_max[0]) and robot.tau_max[0] == 50.0
+    note = [s for s in robot.notes if "'j3'" in s]
+    assert note and "velocity='0'" in note[0] and "effort='0'" in note[0] and "unspecified" in note[0]
+    # samples moving joint 3 at 3 rad/s with 80 Nm load fine (a 0 limit would have refused every row)
+    T = 50
+    t = np.arange(T) * 0.01
+    q = np.column_stack([0.1 * np.sin(t), 0.1 * np.cos(t), 3.0 * t])
+    qd = np.column_stack([0.1 * np.cos(t), -0.1 * np.sin(t), np.full(T, 3.0)])
+    tau = np.column_stack([np.ones(T), np.ones(T), np.full(T, 80.0)])
+    csv = tmp_path / "clip.csv"
+    cols = ["t"] + [f"{p}{j}" for p in ("q", "qd", "tau") for j in (1, 2, 3)]
+    np.savetxt(csv, np.column_stack([t, q, qd, tau]), delimiter=",", header=",".join(cols), comments="")
+    clip, report = load_table(csv, robot)
+    assert len(clip) == T and not report.dropped_rows
+    # written back as 0 (unspecified) and read as unspecified again
+    back = from_urdf(tmp_path / "back.urdf") if robot.to_urdf(tmp_path / "back.urdf") else None
+    assert back is not None and back.tau_max[2] == np.inf and 'velocity="0"' in (tmp_path / "back.urdf").read_text()
+
+
 # --- the Panda of example-robot-data, as published ------------------------------------------------------------------
 def panda_urdf() -> Path:
     """Path of example-robot-data's panda.urdf; skip (with the reason) when the package is not installed."""
