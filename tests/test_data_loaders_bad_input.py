@@ -394,3 +394,55 @@ def test_wrong_number_of_ur10e_gains_refused(tmp_path):
     for g in (UR10E_DRIVE_GAINS[:5], 10.0):
         msg = str(_raises(load_ur10e_csv, ur, gains=g))
         assert str(ur) in msg and "expected 6" in msg
+
+
+# --- exact messages: the missing columns, time stamps in ms, the repair hint, the locked joints --------------------
+def test_missing_columns_are_named_exactly(tmp_path, urdf):
+    a = _good_rows()
+    keep = [k for k, h in enumerate(HEADER) if h not in ("qd3", "qd5")]
+    path = _write(tmp_path / "noqd.csv", _fmt_rows(a[:, keep]), header=[HEADER[k] for k in keep])
+    msg = str(_raises(load_generic, path, urdf, GAINS))
+    assert str(path) in msg and "missing column(s) ['qd3', 'qd5']" in msg
+
+
+@pytest.mark.parametrize("scale,unit,step", [(1e3, "milliseconds", "10 ms"), (1e6, "microseconds", "10 ms")])
+def test_time_stamps_in_ms_are_named_with_the_real_step(tmp_path, urdf, scale, unit, step):
+    a = _good_rows()
+    a[:, 0] *= scale
+    path = _write(tmp_path / "ms.csv", _fmt_rows(a))
+    for repair in (False, True):  # no repair fixes a unit
+        msg = str(_raises(load_generic, path, urdf, GAINS, repair=repair))
+        assert msg.startswith(f"{path}: column 't'") and f"looks like {unit} (a step of {step}, 100 Hz)" in msg
+        assert "jumps" not in msg and "\n" not in msg
+
+
+def test_repair_is_offered_only_where_it_keeps_rows(tmp_path, urdf):
+    a = _good_rows()
+    rows = _set(_fmt_rows(a), 4, 8, "nan")
+    path = _write(tmp_path / "one.csv", rows)
+    msg = str(_raises(load_generic, path, urdf, GAINS))
+    first = msg.splitlines()[0]
+    assert f"{path}: 1 bad value(s) in 1 row(s), first row 6, field 'qd2' = nan" in first
+    assert "--repair" in first and "drop these 1 of 40 rows" in first
+    a[:, 7:13] = 50.0  # every velocity far past the CURA6 limits: repair would drop every row
+    path = _write(tmp_path / "all.csv", _fmt_rows(a))
+    first = str(_raises(load_generic, path, urdf, GAINS)).splitlines()[0]
+    assert "--repair" not in first and "repair cannot help: it would drop 40 of 40 rows" in first
+
+
+def test_joint_count_errors_name_the_locked_joints(tmp_path):
+    """A file of a 3-joint arm whose URDF also has a prismatic joint: the error says that joint was locked."""
+    from tests.test_urdf_io import arm_urdf
+
+    path = tmp_path / "arm.urdf"
+    path.write_text(arm_urdf())
+    robot = from_urdf(path, base_link="base")
+    T = 20
+    t = np.arange(T) * 0.01
+    cols = ["t"] + [f"{p}{j}" for p in ("q", "qd", "tau") for j in (1, 2, 3, 4)]
+    data = np.column_stack([t, np.zeros((T, 12))])
+    csv = tmp_path / "four.csv"
+    np.savetxt(csv, data, delimiter=",", header=",".join(cols), comments="")
+    msg = str(_raises(load_table, csv, robot))
+    assert "['q4', 'qd4', 'tau4'] name joint(s) beyond the 3 joints" in msg
+    assert "locked: torso_joint (outside the base_link..tip_link chain) at 0, finger_joint (prismatic) at 0.01" in msg
