@@ -127,7 +127,8 @@ def test_hybrid_learns_the_physics_residual(robot, tmp_path) -> None:
                max_epochs=3, progress=False, n_threads=1).fit(ws)
     z = inc.predict_standardised(ws)
     base = ws.tau_last + inc.cls_rows(ws)[0] - inc.cls_rows(ws)[1]
-    assert np.allclose(inc.predict(ws), inc.y_scaler_.inverse(z) + base)
+    assert np.allclose(inc.predict(ws), inc.shrink_ * inc.y_scaler_.inverse(z) + base)
+    assert np.all((inc.shrink_ >= 0) & (inc.shrink_ <= 1))
 
 
 def test_classical_save_load_round_trip(robot, tmp_path) -> None:
@@ -154,4 +155,4 @@ def test_registry() -> None:
     assert "persistence" not in names("inverse_dynamics") and "cnn_tcn" in names("inverse_dynamics")
     assert {"persistence", "rigid_body_ols", "rigid_body_lmi", "cubic_friction", "classical_persistence",
             "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid", "cnn_tcn_inc"} <= set(REGISTRY)
-    assert make("cnn_tcn", max_epochs=3).get_params()["max_epochs"] == 3
+    assert make("cnn_tcn", max_epochs=3).get_params()["training"].max_epochs == 3
