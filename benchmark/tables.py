@@ -18,6 +18,13 @@ over seeds; the best epoch and samples seen of networks. Only converged rows are
 marked with :data:`NOT_CONVERGED_MARK` and a footnote, a failed row reads FAILED with its reason, never a number.
 The noise floor (twin only) and the paper's published values (real CURA6 data, clearly marked) are reference rows.
 A row whose acceleration filter differs from the table's default is labelled, e.g. ``tcn [zero-phase]``.
+
+**Test parts and folds.** A record scored in test parts (``test_parts``: part -> Metrics dicts) stands for one record
+per part, the part's name as its split (:func:`expand_parts`). Splits that are folds of one rotation
+(``<base>~fold<i>``, :mod:`benchmark.data.splits`) are pooled by :func:`fold_aggregate`: the mean over folds of the
+per-fold means, the seed spread (the mean over folds of the per-fold std over seeds, ``_std``) and the fold spread
+(the std over folds of the per-fold means, ``_fold_std``), which the display shows as ``mean ± seed std
+[folds ± fold std]``.
 """
 
 from __future__ import annotations
@@ -31,12 +38,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-#: Splits in table order, with the paper's table numbers and titles.
-SPLIT_TABLES = {
-    "low_speed_multi_load": ("III", "Low-speed, multi-load"),
-    "multi_speed_low_load": ("IV", "Multi-speed, low-load"),
-    "multi_speed_high_load": ("V", "Multi-speed, high-load"),
-}
+from benchmark.data.splits import SETS
+
+#: Splits in table order, with the paper's table numbers and titles (from their one place, ``splits.SETS``).
+SPLIT_TABLES = {name: (s.table, s.title) for name, s in SETS.items()}
 
 #: Tasks in table order with their display names.
 TASK_LABELS = {
@@ -213,6 +218,100 @@ def aggregate(records: Iterable[dict], subset: str = "all") -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def expand_parts(records: Iterable[dict]) -> list[dict]:
+    """One record per test part for records scored in parts (``test_parts``), the part's name as ``split`` and
+    ``unit_split`` the split it was trained in; other records unchanged (failed records of a split with parts
+    stand for every part, via the split's ``parts`` in ``part_names``)."""
+    out = []
+    for r in records:
+        parts = r.get("test_parts")
+        if not parts:
+            out.append(r)
+            continue
+        for name, m in parts.items():
+            out.append({**{k: v for k, v in r.items() if k != "test_parts"}, "split": name, "metrics": m,
+                        "unit_split": r.get("split")})
+    return out
+
+
+def expand_failed_parts(records: Iterable[dict], part_names: dict[str, list[str]]) -> list[dict]:
+    """Failed records (no metrics, so no ``test_parts``) of a split with parts, repeated for each part
+    (``part_names``: unit split -> its parts), so a failure shows in every table it would have been in."""
+    out = []
+    for r in records:
+        names = part_names.get(r.get("split"), [])
+        if record_status(r) == "failed" and names and not r.get("test_parts"):
+            out += [{**r, "split": n, "unit_split": r.get("split")} for n in names]
+        else:
+            out.append(r)
+    return out
+
+
+def fold_aggregate(agg: pd.DataFrame) -> pd.DataFrame:
+    """Rows of fold splits (``<base>~fold<i>``) pooled per base (and predictor, task, window, noise scale,
+    filter); other rows unchanged. Metric columns: the mean over folds of the per-fold means; ``<col>_std``: the
+    seed spread, the mean over folds of the per-fold seed std; ``<col>_fold_std``: the std over folds (ddof 1) of
+    the per-fold means. ``n_folds``, ``folds`` (the fold numbers present), ``n_samples`` summed over folds, status
+    the worst over folds (a failed fold makes the pooled row failed: no number), failures joined by fold."""
+    from benchmark.data.splits import parse_fold
+
+    if agg.empty or "split" not in agg:
+        return agg
+    parsed = [parse_fold(str(s)) for s in agg["split"]]
+    is_fold = np.array([f is not None for _, f in parsed], dtype=bool)
+    if not is_fold.any():
+        return agg
+    rest = agg[~is_fold]
+    folds = agg[is_fold].copy()
+    folds["_base"] = [b for (b, f), k in zip(parsed, is_fold) if k]
+    folds["_fold"] = [f for (b, f), k in zip(parsed, is_fold) if k]
+    keys = ["_base"] + [k for k in KEY_FIELDS if k != "split"]
+    metric_cols = []
+    n = _n_joints(folds)
+    for name, spec in METRICS.items():
+        metric_cols += spec.columns(name, n)
+    rows = []
+    for _, g in folds.groupby(keys, dropna=False, sort=False):
+        first = g.iloc[0]
+        row: dict = {k: first[k] for k in KEY_FIELDS if k != "split"}
+        row["split"] = first["_base"]
+        statuses = [row_status(r) for _, r in g.iterrows()]
+        row["status"] = _combined_status(statuses)
+        row["n_folds"] = len(g)
+        row["folds"] = ",".join(str(int(f)) for f in sorted(g["_fold"]))
+        row["n_seeds"] = int(g["n_seeds"].min())
+        row["seeds"] = str(first.get("seeds", ""))
+        for c in ("n_failed", "n_not_converged"):
+            if c in g:
+                row[c] = int(g[c].fillna(0).sum())
+        fails = [f"fold {int(r['_fold'])}: {r['failure']}" for _, r in g.iterrows()
+                 if isinstance(r.get("failure"), str) and r.get("failure")]
+        row["failure"] = "; ".join(fails)
+        if "n_joints" in g and g["n_joints"].notna().any():
+            row["n_joints"] = int(g["n_joints"].max())
+        if row["status"] != "failed":
+            if "n_samples" in g:
+                row["n_samples"] = float(g["n_samples"].sum())
+            for col in metric_cols:
+                if col not in g:
+                    continue
+                vals = g[col].astype(float).to_numpy()
+                row[col] = float(np.mean(vals))
+                if col + "_std" in g:
+                    row[col + "_std"] = float(np.nanmean(g[col + "_std"].astype(float).to_numpy()))
+                row[col + "_fold_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else 0.0
+        for c in ("best_epoch", "samples_seen", "epochs"):
+            if c in g and g[c].notna().any():
+                row[c] = float(g[c].mean())
+                if c + "_std" in g:
+                    row[c + "_std"] = float(g[c].std(ddof=1)) if len(g) > 1 else 0.0
+        if "stop_reason" in g:
+            row["stop_reason"] = ",".join(sorted({x for s in g["stop_reason"].dropna() for x in str(s).split(",")
+                                                  if x}))
+        rows.append(row)
+    return pd.concat([rest, pd.DataFrame(rows)], ignore_index=True)
+
+
 def _is_missing(x: object) -> bool:
     return x is None or (isinstance(x, float) and math.isnan(x)) or x is pd.NA
 
@@ -352,7 +451,8 @@ def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_sca
     shown = display_columns(n)
     digits = {col: _digits(METRICS[name], sel[col] if col in sel else []) for name, col, _ in shown}
     has_training = "best_epoch" in sel and sel["best_epoch"].notna().any()
-    columns = ["predictor", "filter", "seeds", "status", "rank"]
+    has_folds = "n_folds" in sel and sel["n_folds"].notna().any()
+    columns = ["predictor", "filter", "seeds"] + (["folds"] if has_folds else []) + ["status", "rank"]
     columns += ["best epoch", "samples seen"] if has_training else []
     columns += [h for _, _, h in shown] + ["note"]
     rows: list[dict] = []
@@ -363,6 +463,8 @@ def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_sca
         name = r["predictor"] + filter_label(str(r["filter"]), filt0)
         name += NOT_CONVERGED_MARK if status == "not_converged" else ""
         row = {"predictor": name, "filter": r["filter"], "seeds": int(r["n_seeds"]), "status": STATUS_LABELS[status]}
+        if has_folds:
+            row["folds"] = int(_get(r, "n_folds", 1))
         is_ranked = ranked(r)
         if is_ranked:
             rank += 1
@@ -379,6 +481,9 @@ def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_sca
                 continue
             mean = _get(r, col, math.nan)
             row[header] = _pm(mean, _get(r, col + "_std", 0.0) if spec.spread else 0.0, digits[col])
+            fold_std = _get(r, col + "_fold_std", None)
+            if fold_std is not None and spec.spread and not _is_missing(mean):
+                row[header] += f" [folds ± {float(fold_std):.{digits[col]}f}]"
             if is_ranked and not _is_missing(mean):
                 ranked_values[header].append((float(mean) if spec.lower_is_better else -float(mean), len(rows)))
         if status == "failed":
@@ -456,6 +561,9 @@ def table_notes(df: pd.DataFrame, default_filter: str | None = None) -> list[str
         notes.append(", ".join(f"[{lab}]" for lab in labels) + f": rows with another acceleration filter than the "
                      f"table's default ({default_txt}), not ranked against it; zero-phase is the paper's look-ahead "
                      "preprocessing.")
+    if "folds" in df:
+        notes.append("folds: each value is the mean over the rotating test folds (whole runs held out); ± the "
+                     "spread over seeds (mean over folds), [folds ± the spread over folds].")
     if "rank" in df and (df["rank"] == "1").any():
         notes.append("rank: converged rows with the table's filter ordered by " + _rank_header_of(df)
                      + "; not-converged and failed rows are never ranked.")

@@ -171,3 +171,62 @@ def test_markdown_and_latex_bold_the_best_converged_cell(records, tmp_path):
     paths = T.write_table(df, tmp_path / "t", "Caption")
     assert [p.suffix for p in paths] == [".csv", ".md", ".tex"]
     assert "not converged, so not ranked" in (tmp_path / "t.md").read_text()
+
+
+# --- test parts and folds -------------------------------------------------------------------------------------------
+def _fold_rec(split: str, predictor: str, seed: int, level: float, status: str = "ok") -> dict:
+    r = rec(predictor, seed, level, status=status)
+    r["split"] = split
+    return r
+
+
+def test_expand_parts_gives_one_record_per_part():
+    r = rec("arx", 0, 1.0)
+    r["split"] = "transfer"
+    r["test_parts"] = {"motion_transfer": _metrics(6, 1.0, 1), "load_transfer": _metrics(6, 3.0, 2)}
+    out = T.expand_parts([r, rec("persistence", 0, 1.0)])
+    assert [x["split"] for x in out] == ["motion_transfer", "load_transfer", SPLIT]
+    assert out[1]["metrics"] == r["test_parts"]["load_transfer"] and out[1]["unit_split"] == "transfer"
+    assert "test_parts" not in out[0]
+    failed = rec("cnn_tcn", 0, 1.0, status="failed")
+    failed["split"] = "transfer"
+    out = T.expand_failed_parts([failed], {"transfer": ["motion_transfer", "load_transfer"]})
+    assert [x["split"] for x in out] == ["motion_transfer", "load_transfer"]
+    assert all(T.record_status(x) == "failed" for x in out)
+
+
+def test_fold_aggregate_known_answer():
+    """Three folds, two seeds each: the pooled mean is the mean of the fold means, the seed spread the mean of the
+    per-fold seed std, the fold spread the std of the fold means (computed here independently)."""
+    recs = [_fold_rec(f"iid~fold{f}", "arx", s, 0.5 * f + 0.1 * s) for f in (1, 2, 3) for s in (0, 1)]
+    recs += [_fold_rec("other", "arx", 0, 1.0)]
+    by_fold = T.aggregate(recs)
+    pooled = T.fold_aggregate(by_fold)
+    assert set(pooled["split"]) == {"iid", "other"}
+    row = pooled[pooled["split"] == "iid"].iloc[0]
+    sums = {f: [r["metrics"]["all"]["sum_mae"] for r in recs if r["split"] == f"iid~fold{f}"] for f in (1, 2, 3)}
+    means = [np.mean(v) for v in sums.values()]
+    assert row["sum_mae"] == pytest.approx(np.mean(means))
+    assert row["sum_mae_fold_std"] == pytest.approx(np.std(means, ddof=1))
+    assert row["sum_mae_std"] == pytest.approx(np.mean([np.std(v, ddof=1) for v in sums.values()]))
+    assert row["n_folds"] == 3 and row["folds"] == "1,2,3" and row["status"] == "ok"
+    other = pooled[pooled["split"] == "other"].iloc[0]
+    assert other["sum_mae"] == pytest.approx(by_fold[by_fold["split"] == "other"].iloc[0]["sum_mae"])
+    df = T.paper_table(pooled, "iid", TASK, 16, 1.0)
+    assert "folds" in df.columns and df.iloc[0]["folds"] == "3"
+    cell = df.iloc[0][T.rank_header(6)]
+    assert "[folds ± " in cell and cell.startswith(f"{row['sum_mae']:.2f}")
+    assert any("rotating test folds" in n for n in T.table_notes(df))
+
+
+def test_fold_aggregate_failed_or_unconverged_fold():
+    recs = [_fold_rec(f"iid~fold{f}", "tcn", 0, 0.5) for f in (1, 2)]
+    recs.append(_fold_rec("iid~fold3", "tcn", 0, 0.5, status="failed"))
+    recs += [_fold_rec(f"iid~fold{f}", "mc_lstm", 0, 0.1, status="not_converged" if f == 2 else "ok")
+             for f in (1, 2, 3)]
+    pooled = T.fold_aggregate(T.aggregate(recs))
+    tcn = pooled[pooled["predictor"] == "tcn"].iloc[0]
+    assert tcn["status"] == "failed" and "fold 3" in tcn["failure"] and math.isnan(tcn.get("sum_mae", math.nan))
+    mc = pooled[pooled["predictor"] == "mc_lstm"].iloc[0]
+    assert mc["status"] == "not_converged"
+    assert T.best_row(pooled, "iid", TASK) is None  # neither may be ranked

@@ -14,6 +14,23 @@ low-speed set, speed for the multi-speed sets; ties by name), and ``n`` evenly s
 * ``by="block"``: the last 20 % of every training clip is a validation sub-clip. Windows are built per (sub-)clip,
   so no window spans the boundary and no sample is in both.
 
+``"clip"`` is *leave-run-out* validation: early stopping, ridge weights, gates and kernel hyperparameters are chosen
+on whole training runs the model never fitted, so the choice can see a shift between runs; ``"block"`` chooses them
+on the tail of the runs it fits (it cannot). Real datasets default to ``"clip"`` (``split_options.val_by``).
+
+**Folds** (:func:`run_folds`, real datasets): a pool of whole runs is cut into ``k`` rotating test folds; fold ``i``
+tests on its runs and trains (and validates) on the others, so no run is ever in two parts of a split. Each fold is
+its own split named ``<base>~fold<i>`` (:func:`fold_name`, :func:`parse_fold`); the tables show the mean over folds
+with the spread over folds beside the spread over seeds (:func:`benchmark.tables.fold_aggregate`).
+
+**Test parts**: a split may score its test windows in named parts (``Split.test_parts``, e.g. the loaded runs and
+the point-to-point run after one training on the unloaded runs); each part is a table of its own, scored by the
+same trained model on its own samples.
+
+**Regimes** (:data:`REGIMES`): what a split tests -- ``in_distribution`` (test runs from the training runs'
+distribution), ``load_transfer`` (an unseen payload), ``motion_transfer`` (unseen kinds of motion); the cross-dataset
+comparison (:mod:`benchmark.compare`) writes one verdict per regime.
+
 Either way the split is of *raw* clips; preprocessing happens afterwards, per (sub-)clip, so the zero-phase filter
 cannot carry validation samples into training samples either.
 """
@@ -54,6 +71,15 @@ SETS: dict[str, PaperSet] = {
                                       (117.0, 114.0, 127.0, 18.0, 12.1, 7.2)),
 }
 VAL_MODES = ("clip", "block")
+#: how a caption names each validation mode
+VAL_LABELS = {"clip": "validation on whole held-out training runs (leave-run-out)",
+              "block": "validation on the last 20 % of every training run (block)"}
+#: what a split tests (see the module docstring)
+REGIMES = ("in_distribution", "load_transfer", "motion_transfer")
+REGIME_LABELS = {"in_distribution": "in-distribution", "load_transfer": "load transfer",
+                 "motion_transfer": "motion transfer", "": "unspecified regime"}
+#: separator of a fold split's name: ``excitation_iid~fold1``
+FOLD_SEP = "~fold"
 TOL = 1e-9
 
 
@@ -95,7 +121,11 @@ def slice_clip(clip: Clip, start: int, stop: int, suffix: str) -> Clip:
 
 @dataclass
 class Split:
-    """One of the paper's sets: raw training, validation and test clips."""
+    """One split: raw training, validation and test clips; optionally one fold of a rotation and named test parts.
+
+    ``test_parts`` (name -> clips, the first part's clips are ``test``): each part is scored and tabled on its own
+    (the parts' names are the table's split names); empty: one part, named ``name``.
+    """
 
     name: str
     train: list[Clip]
@@ -104,10 +134,83 @@ class Split:
     val_mode: str
     rule: str = ""
     picked_train: list[str] = field(default_factory=list)  # names of the 15 selected training clips
+    regime: str = ""  # one of REGIMES ("" unspecified)
+    fold: int | None = None  # 1-based fold of a rotation
+    n_folds: int | None = None
+    test_parts: dict[str, list[Clip]] = field(default_factory=dict)
+    #: regime of each test part (default: ``regime``)
+    part_regimes: dict[str, str] = field(default_factory=dict)
+
+    def parts(self) -> dict[str, list[Clip]]:
+        """Test clips by part name (one part, named like the split, when no parts are declared)."""
+        return dict(self.test_parts) if self.test_parts else {self.name: list(self.test)}
 
     def describe(self) -> str:
+        parts = self.parts()
+        names = "" if not self.test_parts else " (parts: " + ", ".join(f"{k} {len(v)}" for k, v in parts.items()) + ")"
         return (f"{self.name} ({self.rule}): {len(self.picked_train)} training clips -> {len(self.train)} train / "
-                f"{len(self.val)} validation ({self.val_mode}), {len(self.test)} test")
+                f"{len(self.val)} validation ({self.val_mode}), {sum(map(len, parts.values()))} test{names}")
+
+    def info(self) -> dict:
+        """Per test part, what the tables and the comparison need to know (JSON-able): the unit split it is scored
+        in, its base name and fold (a fold split's folds share a base), regime, validation mode, clips."""
+        out = {}
+        for part, clips in self.parts().items():
+            base, fold = parse_fold(part)
+            out[part] = {"split": self.name, "base": base, "fold": fold if fold is not None else self.fold,
+                         "n_folds": self.n_folds, "regime": self.part_regimes.get(part, self.regime),
+                         "val_mode": self.val_mode, "val_label": VAL_LABELS.get(self.val_mode, self.val_mode),
+                         "test_clips": [c.meta.name for c in clips], "train_clips": list(self.picked_train)}
+        return out
+
+
+def fold_name(base: str, fold: int) -> str:
+    """The split name of fold ``fold`` (1-based) of a rotation called ``base``."""
+    return f"{base}{FOLD_SEP}{int(fold)}"
+
+
+def parse_fold(name: str) -> tuple[str, int | None]:
+    """``(base, fold)`` of a split name (fold None for a split that is not a fold)."""
+    head, sep, tail = name.rpartition(FOLD_SEP)
+    if sep and head and tail.isdigit():
+        return head, int(tail)
+    return name, None
+
+
+def run_folds(names: Sequence[str], k: int) -> list[list[str]]:
+    """``k`` rotating test folds over whole runs: the sorted names dealt round-robin (fold i takes runs i, i+k, ...),
+    so folds differ in size by at most one and every run is in exactly one fold."""
+    names = list(names)
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"run_folds: duplicated run names {dup}")
+    if not isinstance(k, int) or isinstance(k, bool) or k < 2:
+        raise ValueError(f"run_folds: k = {k!r}; expected an integer >= 2")
+    if k > len(names):
+        raise ValueError(f"run_folds: {k} folds asked for over {len(names)} runs; expected at most one fold per run")
+    order = sorted(names)
+    return [order[i::k] for i in range(k)]
+
+
+def fold_splits(pool: Sequence[Clip], base: str, k: int, by: str, val_frac: float = 0.2, rule: str = "",
+                regime: str = "in_distribution") -> dict[str, Split]:
+    """The ``k`` fold splits of ``pool`` (whole runs): fold i tests on :func:`run_folds`'s i-th fold and trains and
+    validates (``by``) on the other runs."""
+    if by not in VAL_MODES:
+        raise ValueError(f"unknown validation mode {by!r}; expected one of {VAL_MODES}")
+    by_name = {c.meta.name: c for c in pool}
+    out = {}
+    for i, test_names in enumerate(run_folds(list(by_name), k), start=1):
+        held = set(test_names)
+        picked = [c for c in pool if c.meta.name not in held]
+        if by == "clip" and len(picked) < 2:
+            raise ValueError(f"{base} fold {i}: {len(picked)} training run, too few for leave-run-out validation")
+        train, val = train_validation(picked, by, val_frac)
+        name = fold_name(base, i)
+        out[name] = Split(name=name, train=train, val=val, test=[by_name[n] for n in test_names], val_mode=by,
+                          rule=f"{rule} fold {i}/{k}: test runs {', '.join(test_names)}".strip(),
+                          picked_train=[c.meta.name for c in picked], regime=regime, fold=i, n_folds=k)
+    return out
 
 
 def train_validation(picked: Sequence[Clip], by: str, val_frac: float = 0.2) -> tuple[list[Clip], list[Clip]]:
@@ -139,7 +242,7 @@ def paper_split(clips: Sequence[Clip], name: str, n_train: int = 15, n_test: int
     vmax, mlo, mhi, table = SETS[name]
     rule = f"Table {table}: speed <= {vmax:g} %, payload {mlo:g}-{mhi:g} kg"
     return Split(name=name, train=train, val=val, test=test, val_mode=by, rule=rule,
-                 picked_train=[c.meta.name for c in picked])
+                 picked_train=[c.meta.name for c in picked], regime="in_distribution")
 
 
 def paper_splits(clips: Sequence[Clip], **kw) -> dict[str, Split]:

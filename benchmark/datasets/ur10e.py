@@ -1,7 +1,20 @@
 """The UR10e recordings as a dataset plugin: MEASURED data (see :mod:`benchmark.data.ur10e` and its PROVENANCE).
 
-One split: the unloaded excitation runs train (the last 20 % of each is validation), the point-to-point validation
-trajectory is the test clip; every ``ur10e.decimate``-th sample (100 Hz / 4 = 25 Hz by default).
+Splits that separate regimes (``ur10e.splits``; every ``ur10e.decimate``-th sample, 100 Hz / 4 = 25 Hz by default):
+
+* ``excitation_iid`` (in-distribution): the 18 unloaded excitation runs of ``identification_data/``, leave-runs-out
+  over ``ur10e.folds`` rotating folds (:func:`benchmark.data.splits.run_folds`: whole runs, the sorted names dealt
+  round-robin); fold i tests on its runs and trains on the others. Unit splits ``excitation_iid~fold1..k``; the
+  tables show the mean over folds with the fold spread beside the seed spread.
+* one training on all 18 unloaded runs (unit split ``transfer``), scored in three test parts, each its own table:
+  ``motion_transfer`` (the point-to-point validation trajectory, the source's own validation run),
+  ``motion_transfer_jointwise`` (the six one-joint-at-a-time runs of ``jointwise_motion/``, motion never seen in
+  training) and ``load_transfer`` (the 4 loaded excitation runs, 2.6-2.8 kg: the payload is unknown to every
+  predictor -- no predictor's input holds it, and the classical models identify on unloaded runs only, as the
+  paper's multi-load sets).
+
+Validation (early stopping, ridge weights, gates, kernel hyperparameters): ``split_options.val_by``, ``"clip"`` by
+default: whole held-out training runs (leave-run-out, every 5th run); ``"block"``: the last 20 % of every run.
 """
 
 from __future__ import annotations
@@ -9,11 +22,29 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from benchmark.config import ConfigError, config_hash
+from benchmark.data.store import config_hash
 from benchmark.datasets.base import Dataset
+from benchmark.errors import ConfigError
 from benchmark.store import atomic_write_json
 
-SPLIT = "ur10e_ptp_validation"
+#: the regime splits (``ur10e.splits``) -> their title
+SPLITS = {
+    "excitation_iid": "UR10e excitation runs, leave-runs-out folds (unloaded, in-distribution)",
+    "motion_transfer": "UR10e unloaded excitation runs -> point-to-point validation trajectory (motion transfer)",
+    "load_transfer": "UR10e unloaded excitation runs -> loaded excitation runs, 2.6-2.8 kg (load transfer)",
+}
+#: the test parts the ``transfer`` training is scored on: part -> (regime, title)
+PARTS = {
+    "motion_transfer": ("motion_transfer", SPLITS["motion_transfer"]),
+    "motion_transfer_jointwise": ("motion_transfer", "UR10e unloaded excitation runs -> one-joint-at-a-time runs "
+                                                     "(motion transfer)"),
+    "load_transfer": ("load_transfer", SPLITS["load_transfer"]),
+}
+#: which regime split a part belongs to (``ur10e.splits`` names regime splits)
+PART_OF = {"motion_transfer": "motion_transfer", "motion_transfer_jointwise": "motion_transfer",
+           "load_transfer": "load_transfer"}
+TRANSFER = "transfer"
+IID = "excitation_iid"
 
 
 class UR10eDataset(Dataset):
@@ -43,6 +74,12 @@ class UR10eDataset(Dataset):
             raise ConfigError(f"config key 'ur10e.gains' = {u['gains']!r}; expected one of {sorted(GAIN_SETS)}")
         if not isinstance(u["decimate"], int) or isinstance(u["decimate"], bool) or u["decimate"] < 1:
             raise ConfigError(f"config key 'ur10e.decimate' = {u['decimate']!r}; expected an integer >= 1")
+        if not isinstance(u["folds"], int) or isinstance(u["folds"], bool) or not 2 <= u["folds"] <= 18:
+            raise ConfigError(f"config key 'ur10e.folds' = {u['folds']!r}; expected an integer in 2..18 (folds of "
+                              "the 18 unloaded runs)")
+        if not isinstance(u["splits"], list) or not u["splits"] or any(x not in SPLITS for x in u["splits"]):
+            raise ConfigError(f"config key 'ur10e.splits' = {u['splits']!r}; expected a non-empty list of "
+                              f"{', '.join(SPLITS)}")
 
     def robot(self, cfg: dict):
         from identification.robot import from_urdf
@@ -50,17 +87,35 @@ class UR10eDataset(Dataset):
         return from_urdf(self.root(cfg) / "ur10e.urdf", drive_gain=self.gains(cfg), name="ur10e")
 
     def split_names(self, cfg: dict) -> list[str]:
-        return [SPLIT]
+        """The unit splits: the folds of ``excitation_iid``, then ``transfer`` (scored in its test parts)."""
+        from benchmark.data.splits import fold_name
+
+        u = cfg["ur10e"]
+        out = [fold_name(IID, i) for i in range(1, int(u["folds"]) + 1)] if IID in u["splits"] else []
+        if any(p in u["splits"] for p in ("motion_transfer", "load_transfer")):
+            out.append(TRANSFER)
+        return out
+
+    def default_split(self, cfg: dict) -> str:
+        names = self.split_names(cfg)
+        return TRANSFER if TRANSFER in names else names[0]
 
     def split_title(self, name: str) -> tuple[str, str]:
-        return "", "UR10e point-to-point validation trajectory"
+        from benchmark.data.splits import parse_fold
+
+        base, fold = parse_fold(name)
+        if base == IID:
+            return "", SPLITS[IID] + (f", fold {fold}" if fold is not None else "")
+        if name in PARTS:
+            return "", PARTS[name][1]
+        return "", "UR10e unloaded excitation runs -> " + ", ".join(PARTS)
 
     def rate_hz(self, cfg: dict) -> float:
         return 100.0 / int(cfg["ur10e"]["decimate"])
 
     def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:
         from benchmark.data.splits import Split, train_validation
-        from benchmark.data.ur10e import load_ur10e_csv_report
+        from benchmark.data.ur10e import load_ur10e_csv_report, payload_of
         from benchmark.ur10e_identification import VALIDATION_FILE, identification_files
 
         root = self.root(cfg)
@@ -78,14 +133,37 @@ class UR10eDataset(Dataset):
                            tau=clip.tau[sl], extra={k: v[sl] for k, v in clip.extra.items()},
                            meta=replace(clip.meta, role=role))
 
-        picked = [one(p, "train") for p in identification_files(root)]
-        train, val = train_validation(picked, "block", 0.2)
-        test = [one(root / VALIDATION_FILE, "test")]
-        split = Split(name=SPLIT, train=train, val=val, test=test, val_mode="block",
-                      rule=f"UR10e (MEASURED): unloaded excitation runs -> ptp validation, every {step}th sample",
-                      picked_train=[c.meta.name for c in picked])
-        log(split.describe())
-        return {SPLIT: split}, config_hash({"ur10e": cfg["ur10e"], "root": str(root.resolve())})
+        from benchmark.data.splits import fold_splits
+
+        u = cfg["ur10e"]
+        by = cfg["split_options"]["val_by"]
+        unloaded = [one(p, "train") for p in identification_files(root)]
+        splits: dict[str, Split] = {}
+        if IID in u["splits"]:
+            splits.update(fold_splits(unloaded, IID, int(u["folds"]), by, rule=f"UR10e (MEASURED) unloaded "
+                                      f"excitation runs, every {step}th sample,", regime="in_distribution"))
+        parts = [p for p in PARTS if PART_OF[p] in u["splits"]]
+        if parts:
+            files = {"motion_transfer": [root / VALIDATION_FILE],
+                     "motion_transfer_jointwise": sorted((root / "jointwise_motion").glob("*.csv")),
+                     "load_transfer": [p for p in sorted((root / "identification_data").glob("*.csv"))
+                                       if payload_of(p.name) != 0.0]}
+            test_parts = {}
+            for p in parts:
+                if not files[p]:
+                    raise FileNotFoundError(f"UR10e split part {p!r}: no files in {root} (see PROVENANCE.md)")
+                test_parts[p] = [one(f, "test") for f in files[p]]
+            train, val = train_validation(unloaded, by, 0.2)
+            first = next(iter(test_parts.values()))
+            splits[TRANSFER] = Split(
+                name=TRANSFER, train=train, val=val, test=first, val_mode=by, test_parts=test_parts,
+                rule=f"UR10e (MEASURED): the {len(unloaded)} unloaded excitation runs -> {', '.join(parts)}, every "
+                     f"{step}th sample; no predictor is told the payload",
+                picked_train=[c.meta.name for c in unloaded], regime=PARTS[parts[0]][0],
+                part_regimes={p: PARTS[p][0] for p in parts})
+        for sp in splits.values():
+            log(sp.describe())
+        return splits, config_hash({"ur10e": cfg["ur10e"], "root": str(root.resolve()), "val_by": by})
 
     def identification(self, runner) -> dict:
         from benchmark.ur10e_identification import format_table, run

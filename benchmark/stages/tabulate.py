@@ -34,21 +34,59 @@ def main_records(runner, records: list[dict]) -> list[dict]:
     return [r for r in records if r["group"] == "main" or (r["window"] == cfg["window"] and r["noise_scale"] == s0)]
 
 
+def split_info(splits: dict) -> dict:
+    """Per test part of every unit split (:meth:`benchmark.data.splits.Split.info`), in split order."""
+    out = {}
+    for sp in splits.values():
+        out.update(sp.info())
+    return out
+
+
+def table_splits(info: dict) -> dict:
+    """The splits the tables show: every test part, the folds of one rotation pooled under their base name.
+    ``{name: {regime, val_mode, val_label, n_folds (None: not folds), unit_splits, test_clips}}``."""
+    out: dict = {}
+    for part, i in info.items():
+        name = i["base"] if i["fold"] is not None else part
+        t = out.setdefault(name, {"regime": i["regime"], "val_mode": i["val_mode"], "val_label": i["val_label"],
+                                  "n_folds": i["n_folds"] if i["fold"] is not None else None, "unit_splits": [],
+                                  "test_clips": []})
+        t["unit_splits"].append(i["split"])
+        t["test_clips"] += list(i["test_clips"])
+    return out
+
+
+def first_table_split(tables: dict, unit_split: str) -> str:
+    """The first table split scored in ``unit_split`` (the unit split itself when none is)."""
+    return next((n for n, t in tables.items() if unit_split in t["unit_splits"]), unit_split)
+
+
 def tables_stage(runner, results: dict) -> None:
     cfg = runner.cfg
     tdir = runner.out / "tables"
     if tdir.exists():  # tables of an earlier run (maybe another configuration) never stand beside this run's
         shutil.rmtree(tdir)
-    main = main_records(runner, results["records"])
-    agg = tables_mod.aggregate(main)
+    s0 = float(cfg["twin"]["noise_scale"])
+    info = split_info(runner.splits[s0])
+    part_names = {u: [p for p, i in info.items() if i["split"] == u] for u in runner.splits[s0]}
+    parts = {u: ps for u, ps in part_names.items() if runner.splits[s0][u].test_parts}
+    main = tables_mod.expand_failed_parts(tables_mod.expand_parts(main_records(runner, results["records"])), parts)
+    by_fold = tables_mod.aggregate(main)
+    agg = tables_mod.fold_aggregate(by_fold)
     results["aggregate"] = agg.to_dict(orient="records")
+    results["aggregate_by_fold"] = by_fold.to_dict(orient="records")
     agg.to_csv(runner.out / "aggregate.csv", index=False)
+    by_fold.to_csv(runner.out / "aggregate_by_fold.csv", index=False)
+    tables = table_splits(info)
+    results["splits_info"] = tables
     tabs = []
     label = runner.dataset.label
-    s0 = float(cfg["twin"]["noise_scale"])
-    split_names = list(runner.splits[s0])
+    split_names = list(tables)
     for split in split_names:
         num, title = runner.dataset.split_title(split)
+        ti = tables[split]
+        how = ti["val_label"] + (f"; mean over {ti['n_folds']} rotating test folds of whole runs"
+                                 if ti["n_folds"] else "")
         for task in cfg["tasks"]:
             nf = results["noise_floor"].get(f"{split}@{s0:g}")
             filt = cfg["accel_filter"][task]
@@ -59,27 +97,36 @@ def tables_stage(runner, results: dict) -> None:
                 continue
             what = (f"{title}, {task.replace('_', ' ')} task ({INFORMATION[task]}), window {cfg['window']}, "
                     f"{filt} acceleration filter (rows marked [zero-phase] use the paper's look-ahead filter and "
-                    "are not ranked)")
+                    f"are not ranked); {how}")
             caption = (f"Table {num}: " if num else "") + what + f" — {label}"
             stem = tdir / f"table_{num or split}_{task}"
             tables_mod.write_table(df, stem, caption)
             for subset in ("moving", "resting"):
-                sub = tables_mod.aggregate(main, subset=subset)
+                sub = tables_mod.fold_aggregate(tables_mod.aggregate(main, subset=subset))
                 if len(sub):
                     dfs = tables_mod.paper_table(sub, split, task, cfg["window"], s0, with_paper=False,
                                                  default_filter=filt)
                     tables_mod.write_table(dfs, tdir / f"table_{num or split}_{task}_{subset}",
                                            caption + f" — {subset} samples only")
             tabs.append({"csv": str(stem.with_suffix(".csv").relative_to(runner.out)), "caption": caption,
-                         "split": split, "task": task, "information": INFORMATION[task]})
+                         "split": split, "task": task, "information": INFORMATION[task],
+                         "regime": ti["regime"], "val_mode": ti["val_mode"], "n_folds": ti["n_folds"]})
     results["tables"] = tabs
+    #: the dataset's own split titles (table number, title), for report headings that never cut a title
+    results["split_titles"] = {s: dict(zip(("table", "title"), runner.dataset.split_title(s))) for s in split_names}
+    from benchmark import compare as compare_mod
+
+    cmp = compare_mod.run_comparison(results["dataset"], agg, tables, cfg)
+    results["compare"] = cmp
+    compare_mod.write(cmp, runner.out / "comparison")
     sweeps = []
-    default = runner.dataset.default_split(cfg)
+    default = first_table_split(tables, runner.dataset.default_split(cfg))
     for kind in ("window_sweep", "noise_sweep"):
         sw = cfg[kind]
         if not sw["enabled"] or (kind == "noise_sweep" and len(runner.dataset.variants(cfg)) < 2):
             continue
-        sweeps.append({"kind": kind, "split": sw["split"] if sw["split"] in split_names else default,
+        sweeps.append({"kind": kind, "split": sw["split"] if sw["split"] in split_names else
+                       first_table_split(tables, sw["split"]) if sw["split"] in runner.splits[s0] else default,
                        "task": sw["task"], "predictors": sw["predictors"], "seeds": sw["seeds"],
                        "window": cfg["window"], "noise_scale": s0})
     results["sweeps"] = sweeps

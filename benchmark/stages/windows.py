@@ -7,7 +7,7 @@ samples. Inverse-dynamics windows end at the target instant; forecast windows en
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -50,6 +50,39 @@ class UnitData:
     val: WindowSet
     test: WindowSet
     data_id: str
+    #: test part name -> boolean mask over ``test``'s windows (empty: the split has one part)
+    test_parts: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def scored_clips(split) -> list:
+    """The test clips of a split in window order: every test part's clips, concatenated in part order (``clip_id``
+    of the test windows counts over this list)."""
+    return [c for part in split.parts().values() for c in part] if split.test_parts else list(split.test)
+
+
+def part_masks(split, clip_id: np.ndarray) -> dict[str, np.ndarray]:
+    """Test part name -> boolean mask over test windows with ids ``clip_id`` (:func:`scored_clips` order); empty
+    when the split declares no parts (one part: the split itself). A scorer scores each part on its own."""
+    if not split.test_parts:
+        return {}
+    out, start = {}, 0
+    for name, part in split.test_parts.items():
+        out[name] = (clip_id >= start) & (clip_id < start + len(part))
+        start += len(part)
+    return out
+
+
+def score_parts(split, pred: np.ndarray, y: np.ndarray, moving: np.ndarray, clip_id: np.ndarray) -> dict:
+    """``{"metrics": ..., "test_parts": {part: metrics}}`` of a unit's test predictions; with parts, ``metrics`` is
+    the first part's (a split's parts are never pooled: they test different regimes)."""
+    from benchmark import metrics as metrics_mod
+
+    masks = part_masks(split, np.asarray(clip_id))
+    if not masks:
+        return {"metrics": metrics_mod.compute_all(pred, y, moving)}
+    parts = {p: metrics_mod.compute_all(pred[m], y[m], None if moving is None else moving[m])
+             for p, m in masks.items()}
+    return {"metrics": next(iter(parts.values())), "test_parts": parts}
 
 
 def max_window(cfg: dict) -> int:
@@ -69,11 +102,12 @@ def data_for(runner, unit) -> UnitData:
     w_max = max_window(runner.cfg)
     cut = runner.dataset.cutoff_hz(runner.cfg)
     val = trimmed_windows(split.val, unit.window, unit.task, unit.filter, w_max, cut)
+    test = trimmed_windows(scored_clips(split), unit.window, unit.task, unit.filter, w_max, cut)
+    parts = part_masks(split, test.clip_id)
     data = UnitData(
         train=trimmed_windows(split.train, unit.window, unit.task, unit.filter, w_max, cut),
         val=every_kth(val, runner.cfg["training"]["max_val_windows"]),
-        test=trimmed_windows(split.test, unit.window, unit.task, unit.filter, w_max, cut),
-        data_id=runner.data_ids[unit.noise_scale],
+        test=test, data_id=runner.data_ids[unit.noise_scale], test_parts=parts,
     )
     runner._windows = (key, data)
     return data
