@@ -202,7 +202,7 @@ def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tup
     ``method``, ``friction``, ``all`` (and ``moving``) :func:`errors`, training residual RMS [Nm] and timing.
     """
     from benchmark.data.motion import moving_mask
-    from identification.identify import identify
+    from identification.identify import SampleCache, identify
 
     mask = moving_mask(val.qd) if moving else None
     res: dict = {"robot": robot.name, "n_joints": robot.n, "n_train": len(train), "n_val": len(val),
@@ -222,10 +222,14 @@ def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tup
                                        friction="urdf", train_rms=np.sqrt(np.mean((prior_train - train.tau) ** 2,
                                                                                   axis=0)).tolist())
     models = {}
+    cache = SampleCache()  # the variants share the normal equations of the training samples
     for label, method, fric in variants:
         t0 = time.perf_counter()
-        model = identify(robot, train.q, train.qd, train.qdd, train.tau, method=method, friction=fric,
-                         rotor_inertia=rotor_inertia)
+        try:
+            model = identify(robot, train.q, train.qd, train.qdd, train.tau, method=method, friction=fric,
+                             rotor_inertia=rotor_inertia, cache=cache)
+        except ValueError as exc:  # e.g. too few samples: say which files
+            raise IdentifyError(f"identification files {_files(train.files)}: {label}: {exc}") from exc
         e = entry(model.predict(val.q, val.qd, val.qdd), method=method, friction=fric,
                   train_rms=model.residual_rms.tolist(), time_s=time.perf_counter() - t0,
                   cond_base_regressor=float(model.info.get("cond_base_regressor", np.nan)))

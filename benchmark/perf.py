@@ -16,6 +16,10 @@ All cases run interleaved, ``--repeats`` times; the table gives median and minim
 median over repeats of the ratio within the same repeat (the machine is shared and noisy). Targets (issue 2):
 a/b >= 4 and c/b <= 3.
 
+Identification (``--only identification``, ``--id-samples``): rows/s of loading a CSV clip, of the regressor with
+the normal-equation accumulation and of each identification variant, each with the ratio to its reference in the
+same run (the row-by-row CSV parser; the QR compression of the whole regressor).
+
 Then, if the module ``learners.bench`` exists and has ``main()``, its benchmark runs in a separate section.
 
 ``--only executors [--profile quick]`` runs a profile under the ``serial`` and the ``local`` executor back to back
@@ -192,6 +196,81 @@ def regressor_section(n_samples: int, repeats: int) -> None:
         print()
 
 
+def _identification_clip(path: Path, n_samples: int, seed: int = 0):
+    """A simulated clip of ``n_samples`` at 50 Hz of the example folder's built-in 7-joint arm (20 s Fourier
+    segments, :mod:`benchmark.example_folder`) written to ``path`` (CSV); returns the robot."""
+    from benchmark import example_folder as ef
+    from identification.identify import perturbed_robot
+
+    robot = ef.builtin_arm()
+    truth = perturbed_robot(robot, seed=seed)
+    rng = np.random.default_rng([seed, 5])
+    seg, parts, names = int(20 * ef.RATE_HZ), [], []
+    for k in range(0, n_samples, seg):
+        m = min(seg, n_samples - k)
+        cols = ef.simulate(truth, ef.ClipPlan(f"s{k}", "identification", 50.0, 0.0, m / ef.RATE_HZ, 5, 0.7), rng)
+        cols["t"] = cols["t"] + k / ef.RATE_HZ
+        parts.append(np.column_stack(list(cols.values())))
+        names = list(cols)
+    np.savetxt(path, np.concatenate(parts), delimiter=",", header=",".join(names), comments="", fmt="%.10g")
+    return robot
+
+
+def identification_section(n_samples: int) -> None:
+    """Rows/s of the identification stages, each against its reference measured in the same run: load (pyarrow CSV
+    reader vs the row-by-row parser, same validation), regressor (normal equations vs the QR compression) and each
+    variant's identification (normal equations vs ``accumulation="qr"``, accumulation included)."""
+    import tempfile
+
+    from benchmark.data import generic
+    from benchmark.identify_cli import acceleration_of
+    from benchmark.stages.identification import VARIANTS
+    from identification.friction import friction_model
+    from identification.identify import Layout, SampleCache, accumulate, identify
+    from identification.normal_equations import accumulate_normal
+
+    print(f"== identification: {n_samples} samples of a 7-joint arm, rows/s (reference measured in the same run) ==")
+    rows: list[tuple[str, float, float]] = []
+
+    def timed(fn: Callable[[], object], repeats: int = 2) -> tuple[float, object]:
+        """Shortest of ``repeats`` calls [s] (the first warms imports, caches and the solver) and the result."""
+        best, out = np.inf, None
+        for _ in range(repeats):
+            gc.collect()
+            t0 = time.perf_counter()
+            out = fn()
+            best = min(best, time.perf_counter() - t0)
+        return best, out
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "clip.csv"
+        robot = _identification_clip(path, n_samples)
+        t_new, (clip, _) = timed(lambda: generic.load_table(path, robot))
+        fast = generic._read_csv_fast
+        generic._read_csv_fast = lambda p: None
+        try:
+            t_ref, _ = timed(lambda: generic.load_table(path, robot))
+        finally:
+            generic._read_csv_fast = fast
+        rows.append(("load (CSV + validation)", n_samples / t_new, n_samples / t_ref))
+    qdd, _ = acceleration_of(clip, cutoff_hz=5.0)
+    data = (clip.q, clip.qd, qdd, clip.tau)
+    layout = Layout(robot.n, friction_model("viscous_coulomb")[0], False, 0.01)
+    t_new, _ = timed(lambda: accumulate_normal(robot, layout, *data))
+    t_ref, _ = timed(lambda: accumulate(robot, layout, *data))
+    rows.append(("regressor + accumulation", n_samples / t_new, n_samples / t_ref))
+    for label, method, fric in VARIANTS:
+        t_new, _ = timed(lambda m=method, f=fric: identify(robot, *data, method=m, friction=f, cache=SampleCache()))
+        t_ref, _ = timed(lambda m=method, f=fric: identify(robot, *data, method=m, friction=f, accumulation="qr"))
+        rows.append((f"identify {label}", n_samples / t_new, n_samples / t_ref))
+    print(f"{'stage':<40} {'rows/s':>10} {'reference':>10} {'ratio':>7}")
+    for name, new, ref in rows:
+        print(f"{name:<40} {new:10.0f} {ref:10.0f} {new / ref:7.1f}")
+    print("(identify: one variant alone, its normal equations accumulated anew; `python -m benchmark identify` "
+          "shares them between the variants of a run)")
+    print()
+
+
 def learners_section() -> None:
     print("== learners ==")
     try:
@@ -225,16 +304,20 @@ def executors_section(profile: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmark.perf", description=__doc__.splitlines()[0])
-    ap.add_argument("--only", choices=["regressor", "learners", "executors"], default=None,
+    ap.add_argument("--only", choices=["regressor", "identification", "learners", "executors"], default=None,
                     help="run one section only")
     ap.add_argument("--profile", default="quick", help="profile of the executors section (default quick)")
     ap.add_argument("-n", "--samples", type=int, default=10000, help="random states per robot (default 10000)")
     ap.add_argument("--repeats", type=int, default=7, help="timed repeats per case (default 7)")
+    ap.add_argument("--id-samples", type=int, default=20000,
+                    help="samples of the identification section (default 20000)")
     args = ap.parse_args(argv)
-    if args.samples < 1 or args.repeats < 1:
-        ap.error("--samples and --repeats must be >= 1")
+    if args.samples < 1 or args.repeats < 1 or args.id_samples < 1000:
+        ap.error("--samples and --repeats must be >= 1, --id-samples >= 1000")
     if args.only in (None, "regressor"):
         regressor_section(args.samples, args.repeats)
+    if args.only in (None, "identification"):
+        identification_section(args.id_samples)
     if args.only in (None, "learners"):
         learners_section()
     if args.only == "executors":

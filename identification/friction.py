@@ -263,8 +263,14 @@ def fit_stribeck(qd: np.ndarray, residual: np.ndarray, coulomb_eps: float = DEFA
         hi = np.array([np.inf, np.inf, vmax, np.inf, np.inf])
         x0 = np.clip(x0, lo + 1e-9, np.minimum(hi, 1e12) - 1e-9)
 
-        def res(x: np.ndarray, v: np.ndarray = v, r: np.ndarray = r) -> np.ndarray:
-            return stribeck_torque(v[:, None], x[None, :], coulomb_eps)[:, 0] - r
+        # stribeck_torque(v, x) - r with |v| and sgn(v) computed once (the same operations, so the same numbers)
+        v = np.ascontiguousarray(v)
+        av, sg = np.abs(v), smooth_sign(v, coulomb_eps)
+
+        def res(x: np.ndarray, v: np.ndarray = v, r: np.ndarray = r, av: np.ndarray = av, sg: np.ndarray = sg
+                ) -> np.ndarray:
+            fc, fs, vs, fv, fo = x
+            return (fc + (fs - fc) * np.exp(-((av / vs) ** 2))) * sg + fv * v + fo - r
 
         out[j] = scipy.optimize.least_squares(res, x0, bounds=(lo, hi), x_scale="jac").x
     return out

@@ -106,12 +106,18 @@ from identification.friction import (
     friction_model,
     stribeck_torque,
 )
+from identification.normal_equations import (
+    DEFAULT_CHUNK,
+    NormalEquations,
+    accumulate_normal,
+    regressor_product,
+    torque_moments,
+)
 from identification.parameters import N_INERTIAL, min_pseudo_inertia_eigs, parameter_names
 from identification.regressor import DEFAULT_COULOMB_EPS, torque_regressor
 
 DEFAULT_REGULARIZATION = 100.0  # lambda [Nm^2 per squared parameter unit], chosen by the sweep of the module docstring
 DEFAULT_PD_MARGIN = 1e-6  # eps_pd: smallest allowed pseudo-inertia eigenvalue [kg m^2 / kg]
-DEFAULT_CHUNK = 4000  # samples per regressor chunk
 
 
 # --- layout and regressor ------------------------------------------------------------------------------------------
@@ -149,6 +155,15 @@ class Layout:
         if self.rotor_inertia:
             out += [f"ia{j + 1}" for j in range(self.n)]
         return out
+
+    def joint_columns(self, j: int) -> np.ndarray:
+        """Columns that can be non-zero in the rows of joint ``j`` (0-based): the inertial parameters of bodies
+        ``j..n`` (the rigid-body rows are upper block-triangular), joint ``j``'s friction columns and rotor inertia."""
+        k = len(self.friction.kinds)
+        cols = [np.arange(N_INERTIAL * j, self.n_inertial), self.n_inertial + j * k + np.arange(k)]
+        if self.rotor_inertia:
+            cols.append(np.array([self.n_inertial + self.n_friction + j]))
+        return np.concatenate(cols).astype(int)
 
     def nonnegative(self) -> np.ndarray:
         """Mask of the non-inertial coefficients constrained >= 0 (friction kinds, rotor inertias)."""
@@ -231,6 +246,22 @@ class CompressedLS:
             b_list.append(weights[j] * z)
         return np.vstack(a_list), np.concatenate(b_list)
 
+    def solve(self, weights: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weighted least squares on the columns ``cols``: ``(x, (W_c^T Omega W_c)^+)`` (QR, as lstsq)."""
+        a, b = self.stacked(weights, cols=cols)
+        x, *_ = np.linalg.lstsq(a, b, rcond=None)
+        return x, np.linalg.pinv(a.T @ a)
+
+    def factor(self, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(R (p, p), c)`` with ``||R x - c||^2 = sum_j w_j^2 ||W_j x - tau_j||^2 - const`` (QR of the stack)."""
+        a, b = self.stacked(weights)
+        q_mat, r_mat = np.linalg.qr(a)
+        return r_mat, q_mat.T @ b
+
+    def condition(self, cols: np.ndarray) -> float:
+        """Condition number of the stacked regressor on the columns ``cols`` (unit weights)."""
+        return float(np.linalg.cond(self.stacked(np.ones(self.n), cols=cols)[0]))
+
     def rss(self, x: np.ndarray, cols: np.ndarray | None = None, transform: np.ndarray | None = None
             ) -> np.ndarray:
         """Residual sum of squares per joint (n,) [Nm^2] of parameters ``x`` (on ``cols`` / via ``transform``)."""
@@ -243,6 +274,12 @@ class CompressedLS:
                 r = r[:, cols]
             out[j] = float(np.sum((r @ x - z) ** 2) + rss0)
         return out
+
+
+#: what the estimators take: per-joint normal equations (the default) or the QR compression (the reference)
+LeastSquaresData = NormalEquations | CompressedLS
+#: ``identify(accumulation=...)``: how the least-squares data is accumulated over the samples
+ACCUMULATIONS = ("normal", "qr")
 
 
 def accumulate(robot, layout: Layout, q, qd, qdd, tau, chunk: int = DEFAULT_CHUNK,
@@ -330,6 +367,16 @@ class IdentifiedModel:
                 out[c] = self.theta_base[idx.index(col)]
         return out.reshape(self.layout.n, k)
 
+    def full_linear_params(self) -> np.ndarray:
+        """The linear parameters as a vector (p,) of the full layout: ``theta`` (LMI), else the base parameters on
+        their columns and 0 elsewhere (so that ``W x`` is the linear part of :meth:`predict`)."""
+        x, cols = self._linear_params()
+        if cols is None:
+            return x.copy()
+        out = np.zeros(self.layout.p)
+        out[cols] = x
+        return out
+
     def _linear_params(self) -> tuple[np.ndarray, np.ndarray | None]:
         if self.theta is not None:
             return self.theta, None
@@ -410,15 +457,13 @@ class IdentifiedModel:
 
 
 # --- estimators ----------------------------------------------------------------------------------------------------
-def _solve_base(acc: CompressedLS, base: BaseParameters, weights: np.ndarray
+def _solve_base(acc: LeastSquaresData, base: BaseParameters, weights: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
-    a, b = acc.stacked(weights, cols=base.base_idx)
-    x, *_ = np.linalg.lstsq(a, b, rcond=None)
-    cov_unscaled = np.linalg.pinv(a.T @ a)
-    return x, cov_unscaled
+    """Weighted least squares on the base columns: ``(x, (W_b^T Omega W_b)^-1)``."""
+    return acc.solve(weights, base.base_idx)
 
 
-def _ols(acc: CompressedLS, base: BaseParameters, n: int, **_: object) -> dict:
+def _ols(acc: LeastSquaresData, base: BaseParameters, n: int, **_: object) -> dict:
     w = np.ones(n)
     x, cov_u = _solve_base(acc, base, w)
     rss = acc.rss(x, cols=base.base_idx)
@@ -427,14 +472,14 @@ def _ols(acc: CompressedLS, base: BaseParameters, n: int, **_: object) -> dict:
     return dict(theta_base=x, theta_base_se=np.sqrt(np.diag(cov_u) * sigma2), theta=None, weights=w, rss=rss)
 
 
-def _noise_std(acc: CompressedLS, base: BaseParameters, n: int) -> np.ndarray:
+def _noise_std(acc: LeastSquaresData, base: BaseParameters, n: int) -> np.ndarray:
     x, _ = _solve_base(acc, base, np.ones(n))
     rss = acc.rss(x, cols=base.base_idx)
     dof = max(acc.rows - base.rank / n, 1.0)
     return np.sqrt(np.maximum(rss / dof, 1e-300))
 
 
-def _weights(acc: CompressedLS, base: BaseParameters, n: int, weights, default: str) -> np.ndarray:
+def _weights(acc: LeastSquaresData, base: BaseParameters, n: int, weights, default: str) -> np.ndarray:
     """Per-joint row weights ``1 / sigma_j`` from ``weights`` (noise std per joint [Nm]) or estimated/unit."""
     if weights is None:
         if default == "unit":
@@ -446,7 +491,7 @@ def _weights(acc: CompressedLS, base: BaseParameters, n: int, weights, default: 
     return 1.0 / sigma
 
 
-def _wls(acc: CompressedLS, base: BaseParameters, n: int, weights=None, **_: object) -> dict:
+def _wls(acc: LeastSquaresData, base: BaseParameters, n: int, weights=None, **_: object) -> dict:
     w = _weights(acc, base, n, weights, default="estimate")
     x, cov_u = _solve_base(acc, base, w)
     return dict(theta_base=x, theta_base_se=np.sqrt(np.diag(cov_u)), theta=None, weights=w,
@@ -627,10 +672,10 @@ def _bound_constraints(js: list, bounds: PhysicalBounds) -> list:
     return cons
 
 
-def _lmi(acc: CompressedLS, base: BaseParameters, n: int, *, robot, layout: Layout, prior=None, weights=None,
+def _lmi(acc: LeastSquaresData, base: BaseParameters, n: int, *, robot, layout: Layout, prior=None, weights=None,
          regularization: float = DEFAULT_REGULARIZATION, pd_margin: float = DEFAULT_PD_MARGIN,
          verbose: bool = False, bounds: PhysicalBounds | None = None, friction_regularization: float = 0.0,
-         **_: object) -> dict:
+         solver: str = "CLARABEL", solver_options: dict | None = None, **_: object) -> dict:
     import cvxpy as cp
 
     if not regularization >= 0:
@@ -638,11 +683,9 @@ def _lmi(acc: CompressedLS, base: BaseParameters, n: int, *, robot, layout: Layo
     if not friction_regularization >= 0:
         raise ValueError(f"friction_regularization must be >= 0, got {friction_regularization}")
     w = _weights(acc, base, n, weights, default="unit")
-    a, b = acc.stacked(w)
     m_rows = acc.rows * n
-    # second compression: ||A x - b||^2 = ||R x - c||^2 + const, R (p x p)
-    q_mat, r_mat = np.linalg.qr(a)
-    c = q_mat.T @ b
+    # the weighted data term as ||R x - c||^2 + const, R (k x p), k <= p
+    r_mat, c = acc.factor(w)
     scale = 1.0 / np.sqrt(m_rows)
     theta0 = _prior_vector(robot, layout, prior)
 
@@ -672,17 +715,35 @@ def _lmi(acc: CompressedLS, base: BaseParameters, n: int, *, robot, layout: Layo
         objective = objective + (friction_regularization / m_rows) * cp.sum_squares(theta[fs] - theta0[fs])
     prob = cp.Problem(cp.Minimize(objective), cons)
     t0 = time.perf_counter()
-    prob.solve(solver=cp.CLARABEL, verbose=verbose)
+    prob.solve(solver=solver, verbose=verbose, **(solver_options or {}))
     elapsed = time.perf_counter() - t0
     if prob.status not in ("optimal", "optimal_inaccurate") or theta.value is None:
         hint = " (the physical bounds may be infeasible together)" if bounds is not None else ""
-        raise RuntimeError(f"LMI identification failed: Clarabel status {prob.status!r}{hint}")
+        raise RuntimeError(f"LMI identification failed: {solver} status {prob.status!r}{hint}")
     x = np.asarray(theta.value, dtype=float)
-    info = dict(solver="CLARABEL", status=prob.status, solve_time_s=elapsed, regularization=regularization,
+    info = dict(solver=solver, status=prob.status, solve_time_s=elapsed, regularization=regularization,
                 pd_margin=pd_margin, bounded=bounds is not None)
     if friction_regularization:
         info["friction_regularization"] = friction_regularization
     return dict(theta_base=base.combination @ x, theta_base_se=None, theta=x, weights=w, rss=acc.rss(x), info=info)
+
+
+class SampleCache:
+    """Normal equations of sample arrays per column layout, shared by :func:`identify` calls on the same arrays.
+
+    Keyed by the identity of the robot and of the ``q, qd, qdd, tau`` arrays (references are kept, so an id is
+    never reused while cached) and by the :class:`Layout`; pass one cache only with arrays that are not modified.
+    """
+
+    def __init__(self) -> None:
+        self._store: dict[tuple, tuple] = {}
+
+    def normal_equations(self, robot, layout: Layout, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                         tau: np.ndarray, chunk: int = DEFAULT_CHUNK) -> NormalEquations:
+        key = (id(robot), layout, id(q), id(qd), id(qdd), id(tau))
+        if key not in self._store:
+            self._store[key] = (robot, q, qd, qdd, tau, accumulate_normal(robot, layout, q, qd, qdd, tau, chunk))
+        return self._store[key][-1]
 
 
 #: method name -> estimator(acc, base, n, **kw) -> dict
@@ -694,7 +755,8 @@ def identify(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndar
              coulomb_eps: float = DEFAULT_COULOMB_EPS, regularization: float = DEFAULT_REGULARIZATION,
              pd_margin: float = DEFAULT_PD_MARGIN, stribeck_iterations: int = 2, chunk: int = DEFAULT_CHUNK,
              verbose: bool = False, bounds: PhysicalBounds | str | dict | None = None,
-             friction_regularization: float = 0.0) -> IdentifiedModel:
+             friction_regularization: float = 0.0, cache: SampleCache | None = None, accumulation: str = "normal",
+             solver: str = "CLARABEL", solver_options: dict | None = None) -> IdentifiedModel:
     """Identify a torque model of ``robot`` from samples (N, n): ``q`` [rad], ``qd`` [rad/s], ``qdd`` [rad/s^2],
     measured joint torque ``tau`` [Nm].
 
@@ -711,9 +773,17 @@ def identify(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndar
 
     Polynomial friction models (``cubic``) record the training velocity range per joint
     (:attr:`IdentifiedModel.friction_velocity_range`), which clamps their polynomial terms in every prediction.
+
+    ``cache``: a :class:`SampleCache` shared by calls on the same sample arrays (e.g. every variant of one run), so
+    that their normal equations are accumulated once per column layout. ``chunk``: samples per regressor chunk.
+    ``accumulation``: ``"normal"`` (per-joint normal equations, :mod:`identification.normal_equations`) or
+    ``"qr"`` (the QR compression :class:`CompressedLS`: slower, the reference of the tests). ``solver``,
+    ``solver_options``: the cvxpy solver of the LMI and its keyword options (e.g. tolerances).
     """
     if method not in METHODS:
         raise ValueError(f"unknown identification method {method!r}; expected one of {sorted(METHODS)}")
+    if accumulation not in ACCUMULATIONS:
+        raise ValueError(f"unknown accumulation {accumulation!r}; expected one of {ACCUMULATIONS}")
     fm, rotor_from_spec = friction_model(friction)
     rotor_inertia = bool(rotor_inertia) or rotor_from_spec
     q, qd, qdd, tau = _check_arrays(robot, q, qd, qdd, tau)
@@ -724,26 +794,35 @@ def identify(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndar
     layout = Layout(n, fm, rotor_inertia, float(coulomb_eps))
     base = structural_base(robot, layout)
     kw = dict(robot=robot, layout=layout, prior=prior, weights=weights, regularization=regularization,
-              pd_margin=pd_margin, verbose=verbose, bounds=bnd, friction_regularization=friction_regularization)
+              pd_margin=pd_margin, verbose=verbose, bounds=bnd, friction_regularization=friction_regularization,
+              solver=solver, solver_options=solver_options)
 
-    acc = accumulate(robot, layout, q, qd, qdd, tau, chunk)
-    if acc.rows * n < base.rank:
-        raise ValueError(f"{acc.rows} samples x {n} joints < {base.rank} base parameters: too few samples")
+    if q.shape[0] * n < base.rank:
+        raise ValueError(f"{q.shape[0]} samples x {n} joints < {base.rank} base parameters: too few samples")
+    if accumulation == "normal":
+        acc0 = acc = (cache or SampleCache()).normal_equations(robot, layout, q, qd, qdd, tau, chunk)
+    else:
+        acc0 = acc = accumulate(robot, layout, q, qd, qdd, tau, chunk)
     res = METHODS[method](acc, base, n, **kw)
     stribeck = None
     if fm.nonlinear:
         for _ in range(max(int(stribeck_iterations), 1)):
             tmp = IdentifiedModel(robot, method, fm.name, layout, base, res["theta_base"], None, res["theta"],
-                                  np.zeros(n), res["weights"], q.shape[0], stribeck=stribeck)
-            rigid = tmp.predict(q, qd, qdd, chunk) - tmp.friction_torque(qd)
+                                  np.zeros(n), res["weights"], q.shape[0])
+            x_full = tmp.full_linear_params()
+            rigid = regressor_product(robot, layout, x_full, q, qd, qdd, chunk) - tmp.friction_torque(qd)
             stribeck = fit_stribeck(qd, tau - rigid, coulomb_eps, init=stribeck)
-            # re-identify on tau - tau_f; the linear friction columns absorb what the curve leaves
-            acc = accumulate(robot, layout, q, qd, qdd, tau - stribeck_torque(qd, stribeck, coulomb_eps), chunk)
+            # re-identify on tau - tau_f (same regressor, new torque moments); the linear friction columns absorb
+            # what the curve leaves
+            tau_s = tau - stribeck_torque(qd, stribeck, coulomb_eps)
+            if isinstance(acc0, NormalEquations):
+                acc = acc0.with_torque(torque_moments(robot, layout, q, qd, qdd, tau_s, chunk))
+            else:
+                acc = accumulate(robot, layout, q, qd, qdd, tau_s, chunk)
             res = METHODS[method](acc, base, n, **kw)
 
-    a_base, _ = acc.stacked(np.ones(n), cols=base.base_idx)
     info = dict(res.get("info", {}))
-    info["cond_base_regressor"] = float(np.linalg.cond(a_base))  # cond of the stacked base regressor W_b
+    info["cond_base_regressor"] = acc.condition(base.base_idx)  # cond of the stacked base regressor W_b
     v_range = None
     if fm.polynomial:
         v_range = np.column_stack([qd.min(axis=0), qd.max(axis=0)])
@@ -786,16 +865,9 @@ def perturbed_robot(robot, seed: int = 0, mass_dev: float = 0.15, com_dev: float
     + U(+-com_dev) [m] per axis, inertias about the COM x (1 + U(+-inertia_dev)) (the CURA6 twin's deviations)."""
     from dataclasses import replace
 
-    import pinocchio as pin
+    from identification.parameters import perturbed_model
 
-    rng = np.random.default_rng([seed, 7])
-    model = robot.model.copy()
-    for j in range(1, model.njoints):
-        ine = model.inertias[j]
-        m = ine.mass * (1.0 + rng.uniform(-mass_dev, mass_dev))
-        c = np.asarray(ine.lever) + rng.uniform(-com_dev, com_dev, 3)
-        i_c = np.asarray(ine.inertia) * (1.0 + rng.uniform(-inertia_dev, inertia_dev))
-        model.inertias[j] = pin.Inertia(m, c, i_c)
+    model = perturbed_model(robot.model, np.random.default_rng([seed, 7]), mass_dev, com_dev, inertia_dev)
     return replace(robot, model=model, name=f"{robot.name}_true")
 
 

@@ -142,6 +142,57 @@ def _refuse_non_numeric_columns(file: str, names: Sequence[str], rows: np.ndarra
                                 f"rows (row {ds[0].row}: {ds[0].value}); {FLOAT_COLUMNS_HINT}", ds)
 
 
+def _read_csv_fast(path: Path) -> tuple[list[str], np.ndarray, np.ndarray, list[Defect]] | None:
+    """:func:`read_csv_rows` of a clean file (header on line 1, then only well-formed rows of finite or infinite
+    numbers) with ``pyarrow.csv``, ~50x faster than the row-by-row parser; None for any other file, which the
+    row-by-row parser then reads (and reports on) as before.
+
+    It gives the same names, numbers (both parsers round correctly) and row numbers (line ``k + 2`` for data row
+    ``k``): it declines a header the row parser would refuse or read differently, a file with a blank line (the row
+    parser skips it, shifting the row numbers; ``ignore_empty_lines=False`` makes it a parse error here), quoted
+    fields, any field ``float()`` would not parse alike (``pyarrow`` refuses ``1_000`` and non-ASCII digits; NaN
+    results are declined, so ``nan(1)``, which only ``pyarrow`` takes, never passes) and an empty table.
+    """
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    with open(path, "rb") as fh:
+        first = fh.readline()
+    try:
+        line = first.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return None
+    if not line.strip() or len(line.splitlines()) != 1:
+        return None
+    names = [s.strip() for s in line.strip().split(",")]
+    if all(_is_number(s) for s in names) or not all(names) or len(set(names)) != len(names):
+        return None  # the row parser raises the documented error
+    try:
+        table = pacsv.read_csv(
+            path,
+            read_options=pacsv.ReadOptions(skip_rows=1, column_names=names),
+            parse_options=pacsv.ParseOptions(delimiter=",", quote_char=False, double_quote=False, escape_char=False,
+                                             newlines_in_values=False, ignore_empty_lines=False),
+            convert_options=pacsv.ConvertOptions(column_types={k: pa.float64() for k in names}, null_values=[],
+                                                 strings_can_be_null=False, quoted_strings_can_be_null=False,
+                                                 include_columns=names))
+    except (pa.ArrowException, OSError, ValueError):
+        return None
+    n_rows = table.num_rows
+    if n_rows == 0 or table.num_columns != len(names):
+        return None
+    data = np.empty((n_rows, len(names)))
+    for c in range(len(names)):
+        col = table.column(c)
+        if col.null_count:
+            return None
+        data[:, c] = col.to_numpy()
+    del table
+    if np.isnan(data).any():
+        return None
+    return names, data, np.arange(2, n_rows + 2, dtype=np.int64), []
+
+
 def read_csv_rows(path: str | os.PathLike, names: Sequence[str] | None = None, header: bool = True,
                   n_cols: Sequence[int] | None = None, column_names: Mapping[int, Sequence[str]] | None = None,
                   ) -> tuple[list[str], np.ndarray, np.ndarray, list[Defect]]:
@@ -158,6 +209,10 @@ def read_csv_rows(path: str | os.PathLike, names: Sequence[str] | None = None, h
     """
     path = require_file(path)
     file = str(path)
+    if header and names is None:
+        fast = _read_csv_fast(path)
+        if fast is not None:
+            return fast
     with open(path, encoding="utf-8-sig", errors="replace") as fh:
         lines = fh.read().splitlines()
     nonblank = [k for k, line in enumerate(lines) if line.strip()]

@@ -132,6 +132,9 @@ def check_time(t: np.ndarray, rows: np.ndarray, file: str, name: str = "t", max_
     Each row is compared with the last row that passed, so one corrupted stamp flags one row, not all later ones.
     """
     out: list[Defect] = []
+    d = np.diff(t)
+    if np.all(np.isfinite(t)) and np.all(d > 0) and (max_gap is None or np.all(d <= max_gap)):
+        return out  # the common case, vectorised: every stamp passes (the loop below would flag none)
     last = None
     for k in range(t.shape[0]):
         tk = t[k]
@@ -172,6 +175,29 @@ def check_time_unit(t: np.ndarray, file: str, max_step: float, name: str = "t") 
                         f"{scale / step:.6g} Hz): divide the column by {scale:g}")
 
 
+def _all_consistent(t: np.ndarray, q: np.ndarray, qd_max: np.ndarray, factor: float, slack: float, look: int,
+                    block: int = 65536) -> bool:
+    """True when :func:`check_continuity` keeps every row: each row agrees with its successor and with at least
+    half of its next ``look`` rows. The same comparisons as its loop (same arithmetic, so the same outcome), done on
+    arrays in blocks of rows."""
+    T = t.shape[0]
+    lim = factor * qd_max
+    for s in range(0, T, block):
+        k = np.arange(s, min(s + block, T))
+        n_ok = np.zeros(k.size, dtype=np.int64)
+        n_next = np.minimum(T - 1 - k, look)
+        for d in range(1, look + 1):
+            has = k + d < T
+            a, b = k[has], k[has] + d
+            good = np.all(np.abs(q[b] - q[a]) <= lim * np.abs(t[b] - t[a])[:, None] + slack, axis=1)
+            if d == 1 and not good.all():
+                return False
+            n_ok[has] += good
+        if np.any(2 * n_ok < n_next):
+            return False
+    return True
+
+
 def check_continuity(t: np.ndarray, q: np.ndarray, rows: np.ndarray, file: str, names: Sequence[str],
                      qd_max: np.ndarray, factor: float = 2.0, slack: float = 0.02, look: int = 10) -> list[Defect]:
     """Position jumps no velocity within limits explains: ``|q_k - q_prev| > factor qd_max dt + slack`` [rad].
@@ -195,6 +221,8 @@ def check_continuity(t: np.ndarray, q: np.ndarray, rows: np.ndarray, file: str, 
             return True
         return 2 * sum(bool(ok(k, m).all()) for m in nxt) >= len(nxt)
 
+    if _all_consistent(t, q, qd_max, factor, slack, look):
+        return out  # the common case, vectorised: every row is kept (the loop below would flag none)
     anchor = 0
     while anchor < T - 1 and not agrees(anchor):
         anchor += 1
