@@ -19,7 +19,7 @@ SCHEMA_PROFILE = "paper"
 
 
 #: objects whose keys are not the profile's but another schema's, checked in :func:`validate`
-FREE_FORM = ("overrides", "predictor_options")
+FREE_FORM = ("overrides", "predictor_options", "dataset_overrides")
 
 
 class ConfigError(ValueError):
@@ -99,18 +99,31 @@ def load(profile: str = "quick", path: str | Path | None = None, overrides: list
     base = schema()
     ppath = Path(profile)
     if ppath.suffix == ".json" and ppath.exists():
-        cfg = _merge(base, _load_json(ppath), str(ppath))
+        prof, source = _load_json(ppath), str(ppath)
     elif profile in profiles():
-        cfg = _merge(base, _load_json(PROFILE_DIR / f"{profile}.json"), f"profile {profile!r}")
+        prof, source = _load_json(PROFILE_DIR / f"{profile}.json"), f"profile {profile!r}"
     else:
         raise ConfigError(f"unknown profile {profile!r}; available: {', '.join(profiles())} (or a path to a .json)")
-    if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"--config {p}: no such file" + (" (it is a directory)" if p.is_dir() else ""))
-        cfg = _merge(cfg, _load_json(p), str(p))
-    for o in overrides or []:
-        cfg = apply_override(cfg, o, base)
+
+    def build(dataset_over: dict | None, name: str = "") -> dict:
+        cfg = _merge(base, prof, source)
+        if dataset_over:  # the profile's settings for this dataset, below the user's own
+            cfg = _merge(cfg, dataset_over, f"{source} key 'dataset_overrides.{name}'")
+        if path is not None:
+            p = Path(path)
+            if not p.is_file():
+                raise ConfigError(f"--config {p}: no such file" + (" (it is a directory)" if p.is_dir() else ""))
+            cfg = _merge(cfg, _load_json(p), str(p))
+        for o in overrides or []:
+            cfg = apply_override(cfg, o, base)
+        return cfg
+
+    cfg = build(None)
+    over = cfg["dataset_overrides"].get(cfg["dataset"]) if isinstance(cfg["dataset"], str) else None
+    if over:
+        if not isinstance(over, dict):
+            raise _bad(f"dataset_overrides.{cfg['dataset']}", over, "an object of config keys")
+        cfg = build({k: v for k, v in over.items() if k not in ("dataset", "dataset_overrides")}, cfg["dataset"])
     validate(cfg)
     return cfg
 
