@@ -6,8 +6,8 @@
   recomputed by the caller.
 * **Code version** (:func:`code_version`): a hash of the source files of the packages/modules a piece of work runs,
   so that a code change never reuses a result computed by other code. No hand-bumped version number.
-* **Run lock** (:class:`RunLock`): one run per output folder; a second run into the same folder stops at once with
-  a clear message (a lock left by a dead process on this host is taken over, and said so).
+* **Run lock** (:class:`RunLock`): one run per output folder (an OS file lock); a second run into the same folder
+  stops at once with a message naming the folder and the run that holds it. A run that died holds nothing.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import hashlib
 import json
 import os
 import socket
+import time
 from functools import cache
 from pathlib import Path
 
@@ -69,10 +70,11 @@ def load_checked(path: Path, key: dict, log=print) -> dict | None:
     return blob["record"]
 
 
-#: what a unit of the benchmark runs: its code version covers all of these
-UNIT_SOURCES = ("learners", "identification", "benchmark/data", "benchmark/datasets", "benchmark/metrics.py",
+#: what a unit of the benchmark runs (fit and predict): its code version covers all of these. Not the metrics nor
+#: the detector: they score the stored predictions (benchmark.stages.score), so changing them refits nothing
+UNIT_SOURCES = ("learners", "identification", "benchmark/data", "benchmark/datasets", "benchmark/artifacts.py",
                 "benchmark/stages/windows.py", "benchmark/stages/units.py")
-#: what the detection scores of a unit run (they are part of the main units' records when detection is enabled)
+#: what a unit's residuals on the detection windows depend on besides its fitted predictor (the injected clips)
 DETECTION_SOURCES = ("benchmark/detection", "benchmark/stages/detection.py")
 
 
@@ -95,53 +97,46 @@ class RunLocked(RuntimeError):
 
 
 class RunLock:
-    """``with RunLock(out):`` -- an exclusive lock file ``out/.run.lock`` holding the owner's host and pid."""
+    """``with RunLock(out):`` -- an exclusive OS lock (``filelock``: ``flock``) on ``out/.run.lock``, held while the
+    run lasts; ``out/.run.owner`` names the holder (host, pid, start time) for the message a second run gets. The OS
+    drops the lock when its process ends, however it ends, so a lock of a dead run is never in the way."""
 
     def __init__(self, out: Path, log=print) -> None:
         self.path = Path(out) / ".run.lock"
+        self.owner_path = Path(out) / ".run.owner"
         self.log = log
-        self.held = False
+        self._lock = None
 
-    def _owner_alive(self) -> tuple[bool, str]:
+    @property
+    def held(self) -> bool:
+        return self._lock is not None and self._lock.is_locked
+
+    def _owner(self) -> str:
         try:
-            info = json.loads(self.path.read_text())
-        except (OSError, json.JSONDecodeError):
-            return False, "unreadable lock"
-        if info.get("host") != socket.gethostname():
-            return True, f"pid {info.get('pid')} on host {info.get('host')}"
-        try:
-            os.kill(int(info["pid"]), 0)
-        except (ProcessLookupError, ValueError, KeyError, TypeError):
-            return False, f"pid {info.get('pid')} (no longer running)"
-        except PermissionError:
-            pass
-        return True, f"pid {info['pid']} on this host"
+            info = json.loads(self.owner_path.read_text())
+            return f"pid {info['pid']} on host {info['host']}, started {info['started']}"
+        except (OSError, ValueError, KeyError, TypeError):
+            return "owner unknown"
 
     def acquire(self) -> None:
+        from filelock import FileLock, Timeout
+
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        body = json.dumps({"host": socket.gethostname(), "pid": os.getpid()})
-        for _ in range(2):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                alive, who = self._owner_alive()
-                if alive:
-                    raise RunLocked(f"output folder {self.path.parent} is in use by another run ({who}); wait for "
-                                    f"it, or choose another --out (remove {self.path} only if that run is gone)"
-                                    ) from None
-                self.log(f"taking over the stale lock {self.path} of {who}")
-                self.path.unlink(missing_ok=True)
-                continue
-            with os.fdopen(fd, "w") as f:
-                f.write(body)
-            self.held = True
-            return
-        raise RunLocked(f"could not lock {self.path}")
+        lock = FileLock(self.path, timeout=0)
+        try:
+            lock.acquire()
+        except Timeout:
+            raise RunLocked(f"output folder {self.path.parent} is in use by another run ({self._owner()}); wait for "
+                            "it, or choose another --out") from None
+        self._lock = lock
+        atomic_write_text(self.owner_path, json.dumps({"host": socket.gethostname(), "pid": os.getpid(),
+                                                       "started": time.strftime("%Y-%m-%d %H:%M:%S %Z")}))
 
     def release(self) -> None:
-        if self.held:
-            self.path.unlink(missing_ok=True)
-            self.held = False
+        if self._lock is not None:
+            self.owner_path.unlink(missing_ok=True)
+            self._lock.release()
+            self._lock = None
 
     def __enter__(self) -> RunLock:
         self.acquire()

@@ -14,16 +14,14 @@ import re
 from pathlib import Path
 from typing import Any
 
+from benchmark.errors import ConfigError  # noqa: F401 (the one definition, re-exported)
+
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
 SCHEMA_PROFILE = "paper"
 
 
 #: objects whose keys are not the profile's but another schema's, checked in :func:`validate`
 FREE_FORM = ("overrides", "predictor_options", "dataset_overrides")
-
-
-class ConfigError(ValueError):
-    """A configuration problem; the message says which key and what was expected."""
 
 
 def _load_json(path: Path) -> dict:
@@ -177,10 +175,15 @@ def validate(cfg: dict) -> None:
     datasets), predictor options against the predictor's own parameters, dataset settings against the dataset's own
     configuration. Raises :class:`ConfigError` naming the key, the value and what is allowed."""
     from benchmark import datasets
+    from benchmark.data.preprocess import FILTERS
+    from benchmark.data.splits import VAL_MODES
     from benchmark.data.windows import TASKS, WINDOW_RANGE
-    from learners.registry import REGISTRY, TASKS_OF
-    from learners.sequence import TRAIN_MODES
-    from learners.train import DEVICES, LR_SCHEDULES
+    from benchmark.detection.contacts import KINDS
+    from benchmark.detection.detector import TAILS
+    from benchmark.executors import EXECUTORS
+    from identification.identify import METHODS
+    from learners.registry import REGISTRY, TASKS_OF, option_names
+    from learners.training import DEVICES, LR_SCHEDULES, TRAIN_MODES
 
     if not isinstance(cfg["dataset"], str):
         raise _bad("dataset", cfg["dataset"], f"one of {', '.join(datasets.names())} or a dataset folder")
@@ -188,7 +191,7 @@ def validate(cfg: dict) -> None:
         ds = datasets.get(cfg["dataset"])
     except ValueError as exc:
         raise ConfigError(f"config key 'dataset': {exc}") from exc
-    _choice("executor", cfg["executor"], ("serial", "local", "ray"))
+    _choice("executor", cfg["executor"], EXECUTORS)
     if not isinstance(cfg["ray"]["address"], str):
         raise _bad("ray.address", cfg["ray"]["address"], "a string: '' (a local Ray instance), 'auto' or host:port")
     _list("tasks", cfg["tasks"], TASKS)
@@ -199,7 +202,7 @@ def validate(cfg: dict) -> None:
     _int("window", cfg["window"], lo, hi)
     for task, f in cfg["accel_filter"].items():
         _choice(f"accel_filter.{task}", task, TASKS)
-        _choice(f"accel_filter.{task}", f, ("causal", "zero_phase"))
+        _choice(f"accel_filter.{task}", f, FILTERS)
     for task in TASKS:
         if task not in cfg["accel_filter"]:
             raise ConfigError(f"config key 'accel_filter' has no entry for task {task!r}")
@@ -238,7 +241,7 @@ def validate(cfg: dict) -> None:
                               f"{', '.join(REGISTRY)}")
         if not isinstance(opts, dict):
             raise _bad(f"predictor_options.{name}", opts, "an object {option: value}")
-        valid = set(REGISTRY[name][0]._param_names()) - {"robot", "progress", "seed"}
+        valid = set(option_names(name)) - {"robot", "progress", "seed", "training"}
         bad = sorted(set(opts) - valid)
         if bad:
             raise ConfigError(f"config key 'predictor_options.{name}': unknown option(s) {bad}; valid: "
@@ -249,7 +252,7 @@ def validate(cfg: dict) -> None:
     so = cfg["split_options"]
     _int("split_options.n_train", so["n_train"], 2)
     _int("split_options.n_test", so["n_test"], 1)
-    _choice("split_options.val_by", so["val_by"], ("clip", "block"))
+    _choice("split_options.val_by", so["val_by"], VAL_MODES)
     for kind in ("window_sweep", "noise_sweep"):
         sw = cfg[kind]
         _bool(f"{kind}.enabled", sw["enabled"])
@@ -294,18 +297,39 @@ def validate(cfg: dict) -> None:
     for k in ("merge_s", "grace_s", "guard_s", "trace_pre_s", "trace_post_s"):
         _num(f"detection.{k}", det[k], 0.0)
     _int("detection.min_events", det["min_events"], 1)
-    _choice("detection.tail", det["tail"], ("exponential", "gpd"))
-    _list("detection.contacts.kinds", det["contacts"]["kinds"], ("impulse", "sustained"))
+    _choice("detection.tail", det["tail"], TAILS)
+    _list("detection.contacts.kinds", det["contacts"]["kinds"], KINDS)
     _list("detection.contacts.levels", det["contacts"]["levels"])
     for x in det["contacts"]["levels"]:
         _num("detection.contacts.levels", x, 0.0, strict_lo=True)
     _bool("detection.observer.enabled", det["observer"]["enabled"])
     _num("detection.observer.gain_hz", det["observer"]["gain_hz"], 0.0, strict_lo=True)
-    _choice("detection.observer.method", det["observer"]["method"], ("ols", "wls", "lmi"))
+    _choice("detection.observer.method", det["observer"]["method"], tuple(METHODS))
     trc = cfg["traces"]
     _int("traces.samples", trc["samples"], 1)
     _list("traces.predictors", trc["predictors"], list(REGISTRY), nonempty=False)
+    _check_splits(cfg, ds)
     ds.check_config(cfg)
+
+
+def _check_splits(cfg: dict, ds) -> None:
+    """A ``splits`` the user set is checked against the dataset's own split names: a dataset whose splits are its
+    own (a folder's manifest, the UR10e) runs all of them, so naming an unknown one, or only some, is an error
+    rather than silently ignored. The schema's default (the twin's splits) stands for "all" elsewhere."""
+    splits = cfg["splits"]
+    if splits == schema()["splits"]:
+        return
+    _list("splits", splits)
+    own = list(ds.split_names(cfg))
+    if own == list(splits):  # the splits come from this key (the twin)
+        return
+    unknown = [s for s in splits if s not in own]
+    if unknown:
+        raise _bad("splits", splits, f"split names of dataset {cfg['dataset']!r}: {', '.join(own)} (unknown: "
+                   f"{', '.join(map(str, unknown))})")
+    if set(splits) != set(own):
+        raise _bad("splits", splits, f"all of dataset {cfg['dataset']!r}'s splits ({', '.join(own)}): it runs every "
+                   "split its own definition names (choose them there), or leave 'splits' out")
 
 
 def config_hash(obj: Any) -> str:

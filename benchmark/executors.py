@@ -1,27 +1,52 @@
 """Executors: how the units of a run are computed. Workers only compute; the driver alone writes unit files.
 
 * ``serial``: one after another in this process.
-* ``local`` (default): a fork-based process pool, one worker per CPU, one torch thread per worker. A worker that dies
-  mid-unit (killed, out of memory) breaks the pool: the pool is rebuilt and the units in flight are retried once,
-  then marked failed. Ctrl-C terminates the workers (no orphans) and keeps the finished units.
+* ``local`` (default): a fork-based process pool, one worker per CPU (never more workers than units). A worker that
+  dies mid-unit (killed, out of memory) breaks the pool: the pool is rebuilt and the units in flight are retried
+  once, then marked failed.
 * ``ray``: units as Ray tasks (one CPU each, a GPU where training uses one) on an existing cluster (``ray_address``,
   e.g. ``"auto"``) or on a local Ray instance started for the run. The data a unit needs (the splits) is put into the
   object store once; a task that dies is retried once by Ray (``max_retries=1``), then marked failed.
 
-Every executor calls :func:`compute` with the same :class:`UnitContext`, and every unit trains with the configured
-``training.n_threads`` threads, so per-unit numbers are the same whichever executor ran them (a test compares them).
+**Signals** (:func:`stop_on_signals`, around the whole run): SIGINT (Ctrl-C), SIGTERM (``kill``, systemd, SLURM, a
+container stop) and SIGHUP (the terminal closed) raise :class:`RunInterrupted` in the driver under every executor.
+The executor then stops its workers: the local pool's processes (``multiprocessing.active_children``, the public
+API) are terminated and, after a grace of :data:`STOP_GRACE_S`, killed; Ray's tasks are cancelled and a Ray
+instance started for the run is shut down. Finished units are already on disk (the driver writes each as it
+arrives), the run lock is released, and the command exits ``128 + signal`` (130, 143, 129) with one line saying how
+to resume. A repeated signal while stopping is ignored (stopping takes at most a few seconds), so it never hangs.
+Pool workers ignore SIGINT and SIGHUP (a terminal sends them to the whole process group; the driver stops the
+workers itself) and die with the driver (``PR_SET_PDEATHSIG``), so even ``kill -9`` of the driver leaves none.
+
+**Threads** (:func:`pinned_threads`): every unit, in every executor and in the driver (whose stages fit the
+identification models), runs with BLAS, OpenMP (threadpoolctl) and torch intra-op threads pinned to
+:func:`unit_threads` (``training.n_threads``, default 1), whatever ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS``
+say, so the numbers do not depend on the environment or the executor (a test compares the bytes of the results).
+What still decides the numbers (the thread count, the BLAS builds and CPU kernels, the numeric libraries' versions)
+is :func:`numerics`, part of every unit's key.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from functools import cache
+
+from learners.training import available_cpus  # noqa: F401 (re-exported; the one definition)
 
 EXECUTORS = ("serial", "local", "ray")
 #: a unit's (index, record) as each finishes
 Results = Iterator[tuple[int, dict]]
+#: the signals that end a run cleanly; the command exits with 128 + the signal's number
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: seconds a terminated worker gets to exit before it is killed
+STOP_GRACE_S = 3.0
 
 
 @dataclass
@@ -48,12 +73,14 @@ class UnitContext:
 
 
 def compute(ctx: UnitContext, unit) -> dict:
-    """Fit, predict and score one unit (see :mod:`benchmark.stages.units`); adds its wall time."""
+    """Fit, predict and score one unit (see :mod:`benchmark.stages.units`) with its threads pinned; adds its wall
+    time."""
     from benchmark.stages import units as units_stage
     from benchmark.stages.windows import data_for
 
     t0 = time.perf_counter()
-    rec = units_stage.run_unit(ctx, unit, data_for(ctx, unit))
+    with pinned_threads(unit_threads(ctx.cfg)):  # again per unit: a library loaded since is pinned too
+        rec = units_stage.run_unit(ctx, unit, data_for(ctx, unit))
     rec["wall_s"] = time.perf_counter() - t0
     return rec
 
@@ -62,11 +89,147 @@ def died(unit, why: str, simulated: bool) -> dict:
     return {**unit.key(), "status": "failed", "simulated": simulated, "failure": why}
 
 
-def available_cpus() -> int:
+# --- threads ---------------------------------------------------------------------------------------------------------
+def unit_threads(cfg: dict) -> int:
+    """Threads of every kind a unit (and the driver's stages) runs with: ``training.n_threads`` (None: the CPUs)."""
+    n = cfg["training"]["n_threads"]
+    return int(n) if n else available_cpus()
+
+
+def _load_numeric_libraries() -> None:
+    """Import what loads the BLAS / OpenMP runtimes, so that threadpoolctl sees (and pins) them."""
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401 - scipy ships its own OpenBLAS
+    import torch  # noqa: F401 - and torch its OpenMP
+
+
+@contextlib.contextmanager
+def pinned_threads(n: int) -> Iterator[None]:
+    """BLAS and OpenMP pools (threadpoolctl) and torch's intra-op threads set to ``n`` inside; restored on exit."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    _load_numeric_libraries()
+    before = torch.get_num_threads()
+    with threadpool_limits(limits=n):
+        if before != n:
+            torch.set_num_threads(n)
+        try:
+            yield
+        finally:
+            if torch.get_num_threads() != before:
+                torch.set_num_threads(before)
+
+
+@cache
+def numerics(n_threads: int) -> dict:
+    """What decides a unit's numbers besides its configuration, data and code: the pinned thread count, each BLAS /
+    OpenMP runtime (its kind, version and the CPU kernel it selected, e.g. by ``OPENBLAS_CORETYPE``) and the
+    versions of the numeric libraries. Part of every unit's key (:meth:`benchmark.experiment.Runner.unit_ident`)."""
+    import numpy
+    import scipy
+    import torch
+    from threadpoolctl import threadpool_info
+
+    _load_numeric_libraries()
+    pools = sorted({f"{i.get('internal_api')} {i.get('version')} {i.get('architecture')}" for i in threadpool_info()})
+    return {"threads": int(n_threads), "pools": pools, "numpy": numpy.__version__, "scipy": scipy.__version__,
+            "torch": torch.__version__}
+
+
+# --- signals ---------------------------------------------------------------------------------------------------------
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by a signal (a ``KeyboardInterrupt``, so every ``except KeyboardInterrupt`` path treats SIGTERM
+    and SIGHUP like Ctrl-C). ``signum``: the signal; :attr:`exit_code` = 128 + signum."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+
+class _Stop:
+    """The handlers :func:`stop_on_signals` installs (and re-installs after a library replaced them)."""
+
+    def __init__(self) -> None:
+        self.active = False
+        self.raised: int | None = None
+        self.repeats = 0
+
+    def handler(self, signum: int, frame) -> None:
+        if self.raised is None:
+            self.raised = signum
+            raise RunInterrupted(signum)
+        # already stopping, which takes a few seconds: a repeat is noted; a third signal (stopping must have hung)
+        # ends the process at once -- finished units are on disk and the OS releases the lock
+        self.repeats += 1
+        name = signal.Signals(signum).name
+        if self.repeats >= 2:
+            print(f"{name} again: exiting now", file=sys.stderr, flush=True)
+            os._exit(128 + signum)
+        print(f"{name}: already stopping the run (a few seconds; once more exits at once)", file=sys.stderr,
+              flush=True)
+
+    def install(self) -> None:
+        if self.active and threading.current_thread() is threading.main_thread():
+            for s in STOP_SIGNALS:
+                signal.signal(s, self.handler)
+
+
+_STOP = _Stop()
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """Inside, SIGINT, SIGTERM and SIGHUP raise :class:`RunInterrupted` (once; repeats are ignored while the run
+    stops). Outside the main thread (where Python cannot handle signals) it does nothing. Restores the handlers."""
+    if threading.current_thread() is not threading.main_thread() or _STOP.active:
+        yield
+        return
+    old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    _STOP.active, _STOP.raised, _STOP.repeats = True, None, 0
+    _STOP.install()
     try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+        yield
+    except KeyboardInterrupt as exc:
+        if _STOP.raised is not None and not isinstance(exc, RunInterrupted):
+            raise RunInterrupted(_STOP.raised) from exc  # a library (Ray) re-raised it as a bare KeyboardInterrupt
+        raise
+    finally:
+        _STOP.active = False
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
+def ignore_further_signals() -> None:
+    """After an interrupted run, a further SIGINT / SIGTERM / SIGHUP is ignored while the process winds down (a few
+    seconds: torch's teardown), so it exits with the interrupt's status rather than dying of the repeat. SIG_IGN,
+    unlike a Python handler, outlives the interpreter's own finalisation. For the command's process only."""
+    if threading.current_thread() is threading.main_thread():
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Stopping workers is not itself interrupted: a signal during it is ignored (only in the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    raised = _STOP.raised
+    for s in STOP_SIGNALS:
+        signal.signal(s, _STOP.handler if _STOP.active else signal.SIG_IGN)
+    _STOP.raised = raised or signal.SIGINT  # the handler only notes signals now
+    try:
+        yield
+    finally:
+        _STOP.raised = raised
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
 
 
 # --- serial ----------------------------------------------------------------------------------------------------------
@@ -82,43 +245,93 @@ def run_serial(ctx: UnitContext, units: list, todo: list[int], on_start: Callabl
 _CTX: UnitContext | None = None  # inherited by forked workers
 
 
-def _init_worker() -> None:
-    import torch
+def _die_with_parent() -> None:
+    """Linux: this process gets SIGKILL when the thread that forked it (the driver's main thread) ends."""
+    if not sys.platform.startswith("linux"):  # pragma: no cover
+        return
+    import ctypes
 
-    torch.set_num_threads(1)
+    pr_set_pdeathsig = 1
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    except (OSError, AttributeError):  # pragma: no cover - no prctl: workers are still stopped by the driver
+        pass
+
+
+def _init_worker(n_threads: int, parent: int) -> None:
+    """A pool worker: signals left to the driver (SIGINT, SIGHUP ignored; SIGTERM ends it), dies with the driver,
+    threads pinned for the process (and again around each unit)."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent()
+    if os.getppid() != parent:  # the driver died before prctl took effect
+        os._exit(1)
+    _load_numeric_libraries()
+    threadpool_limits(limits=n_threads)
+    torch.set_num_threads(n_threads)
 
 
 def _work(unit) -> dict:
     return compute(_CTX, unit)
 
 
-def _pool(n: int):
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
+class _Pool:
+    """A fork-based ``ProcessPoolExecutor`` that knows its worker processes (those of
+    ``multiprocessing.active_children()`` that it started) so that :meth:`stop` can end them at once."""
 
-    return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"), initializer=_init_worker)
+    def __init__(self, n: int, n_threads: int) -> None:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
 
+        self._mp = mp
+        self._before = set(mp.active_children())
+        self.executor = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"),
+                                            initializer=_init_worker, initargs=(n_threads, os.getpid()))
 
-def _kill(pool) -> None:
-    for p in list(getattr(pool, "_processes", None) or {}.values()):
-        p.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
+    def workers(self) -> list:
+        return [p for p in self._mp.active_children() if p not in self._before]
+
+    def stop(self) -> float:
+        """Cancel the queued units, terminate the workers (SIGTERM), kill what is left after :data:`STOP_GRACE_S`;
+        returns the seconds it took."""
+        t0 = time.perf_counter()
+        with _signals_held():
+            procs = self.workers()
+            self.executor.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                p.terminate()
+            deadline = time.monotonic() + STOP_GRACE_S
+            for p in procs:
+                p.join(max(0.0, deadline - time.monotonic()))
+            for p in procs:
+                if p.is_alive():
+                    p.kill()
+                    p.join(1.0)
+        return time.perf_counter() - t0
 
 
 def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | None = None, log=print) -> Results:
     """The pool; a broken pool (a worker died) fails every unit in it, so each of those is retried once *alone*
-    in a fresh one-worker pool: the unit that killed its worker is failed, the others finish."""
+    in a fresh one-worker pool: the unit that killed its worker is failed, the others finish. On an interrupt
+    (:class:`RunInterrupted`, or the generator closed) the workers are stopped before the exception goes on."""
     from concurrent.futures import FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
 
     global _CTX
     _CTX = ctx
-    n = workers or max(1, min(len(todo), available_cpus()))
+    n_threads = unit_threads(ctx.cfg)
+    n = max(1, min(workers or available_cpus(), len(todo)))
+    if workers and workers > n:
+        log(f"--workers {workers}: capped at {n} (the units to compute)")
     broken: list[int] = []
     try:
-        pool = _pool(n)
+        pool = _Pool(n, n_threads)
         try:
-            futs = {pool.submit(_work, units[i]): i for i in todo}
+            futs = {pool.executor.submit(_work, units[i]): i for i in todo}
             left = set(futs)
             while left:
                 done, left = wait(left, return_when=FIRST_COMPLETED)
@@ -128,21 +341,22 @@ def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | Non
                     except BrokenProcessPool:
                         broken.append(futs[f])
         except BaseException:
-            _kill(pool)
+            took = pool.stop()
+            log(f"stopped {n} worker(s) in {took:.1f} s")
             raise
-        pool.shutdown(wait=True)
+        pool.executor.shutdown(wait=True)
         for i in sorted(broken):
             log(f"a worker died; retrying {units[i].label()} alone")
-            solo = _pool(1)
+            solo = _Pool(1, n_threads)
             try:
-                rec = solo.submit(_work, units[i]).result()
+                rec = solo.executor.submit(_work, units[i]).result()
             except BrokenProcessPool:
                 rec = died(units[i], "worker process died twice while running this unit (killed or crashed)",
                            ctx.dataset.simulated)
             except BaseException:
-                _kill(solo)
+                solo.stop()
                 raise
-            solo.shutdown(wait=True)
+            solo.executor.shutdown(wait=True)
             yield i, rec
     finally:
         _CTX = None
@@ -170,8 +384,10 @@ def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None 
         else:
             ray.init(num_cpus=num_cpus or available_cpus(), include_dashboard=False, log_to_driver=False)
         started = True
+        _STOP.install()  # ray.init replaces the SIGTERM handler with a sys.exit that dumps Ray's C++ stacks
     gpus = 1 if ctx.cfg["training"]["device"] == "cuda" else 0
     remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=1)(_ray_task)
+    futs: dict = {}
     try:
         ref = ray.put(ctx)
         futs = {remote.remote(ref, units[i]): i for i in todo}
@@ -186,8 +402,15 @@ def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None 
                 yield i, died(units[i], f"ray task failed after its retry: {type(exc).__name__}",
                               ctx.dataset.simulated)
     except BaseException:
-        for f in futs:
-            ray.cancel(f, force=True)
+        t0 = time.perf_counter()
+        with _signals_held():
+            for f in futs:
+                with contextlib.suppress(Exception):
+                    ray.cancel(f, force=True)
+            if started:
+                ray.shutdown()
+                started = False
+        log(f"stopped the Ray tasks in {time.perf_counter() - t0:.1f} s")
         raise
     finally:
         if started:
@@ -195,7 +418,4 @@ def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None 
 
 
 def _ray_task(ctx: UnitContext, unit) -> dict:
-    import torch
-
-    torch.set_num_threads(int(ctx.cfg["training"]["n_threads"] or 1))
     return compute(ctx, unit)

@@ -45,12 +45,14 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.data.preprocess import FILTERS
 from benchmark.data.schema import BadInputError, Clip
+from identification.identify import METHODS as _SOLVERS
 
 #: columns groups ``<prefix>1..n`` regrouped into one (T, n) array of ``clip.extra``; a partial group is an error
 ACCEL_PREFIX = "qdd"
 REFERENCE_PREFIX = "tau_"
-METHODS = ("ols", "wls", "lmi")
+METHODS = tuple(_SOLVERS)  # the identification methods (identification.identify.METHODS)
 PRIOR_LABEL = "prior (URDF)"
 _NUMBERED = re.compile(r"^(.+?)(\d+)$")
 
@@ -318,8 +320,11 @@ def build_parser() -> argparse.ArgumentParser:
                     default=None, help="friction model(s) (default viscous_coulomb with --method)")
     ap.add_argument("--cutoff-hz", type=float, default=None,
                     help="acceleration filter cut-off [Hz] (default 2, benchmark.data.preprocess)")
-    ap.add_argument("--filter", default="zero_phase", choices=("zero_phase", "causal"),
+    ap.add_argument("--filter", default="zero_phase", choices=FILTERS,
                     help="acceleration filter (default zero_phase)")
+    ap.add_argument("--resample-hz", type=float, default=None, metavar="HZ",
+                    help="resample every file to this rate [Hz] (below the files' own) after an anti-alias filter "
+                         "(benchmark.data.preprocess.resample)")
     ap.add_argument("--gains", nargs="+", type=float, default=None, metavar="G",
                     help="drive gains [Nm/A], one per joint or one for all (files with current only)")
     ap.add_argument("--rotor-inertia", action="store_true", help="identify reflected rotor inertias too")
@@ -347,8 +352,8 @@ def robot_from_args(args: argparse.Namespace):
         if g.size == 1:
             g = np.full(robot.n, g[0])
         if g.size != robot.n:
-            raise IdentifyError(f"--gains: {g.size} values given, {urdf} has {robot.n} joints (give one per joint, "
-                                "or one for all) [Nm/A]")
+            raise IdentifyError(f"--gains: {g.size} values given, {urdf} has {robot.describe_joints()} (give one "
+                                "per joint, or one for all) [Nm/A]")
         if not np.all(np.isfinite(g) & (g > 0)):
             raise IdentifyError(f"--gains {args.gains}: every drive gain must be a finite number > 0 [Nm/A]")
         robot = replace(robot, drive_gain=g)
@@ -366,13 +371,32 @@ def run_command(args: argparse.Namespace, log: Callable[[str], object] = print) 
         raise IdentifyError("--out needs an LMI variant (--method lmi): OLS and WLS identify base parameters only, "
                             "which make no URDF")
     gains_from = "--gains" if args.gains is None else None
-    train = samples_of([load_clip(p, robot, args.repair, log, gains_from=gains_from) for p in args.train],
-                       args.filter, cutoff)
-    val = samples_of([load_clip(p, robot, args.repair, log, gains_from=gains_from) for p in args.validate],
-                     args.filter, cutoff)
+    rate = getattr(args, "resample_hz", None)
+    if rate is not None and not (np.isfinite(rate) and rate > 0):
+        raise IdentifyError(f"--resample-hz {rate}: expected a rate > 0 [Hz]")
+
+    def load(path: str) -> Clip:
+        clip = load_clip(path, robot, args.repair, log, gains_from=gains_from)
+        if rate is None:
+            return clip
+        from benchmark.data.preprocess import resample_clip
+
+        try:
+            clip = resample_clip(clip, rate)
+        except ValueError as exc:
+            raise IdentifyError(f"{path}: --resample-hz: {exc}") from exc
+        log(f"{path}: resampled from {clip.meta.extra['resampled_from_hz']:.4g} Hz to {rate:g} Hz (anti-alias "
+            "filtered)")
+        return clip
+
+    train = samples_of([load(p) for p in args.train], args.filter, cutoff)
+    val = samples_of([load(p) for p in args.validate], args.filter, cutoff)
+    for note in robot.notes:
+        log(f"{args.urdf}: {note}")
     log(f"{robot.name}: {robot.n} joints ({', '.join(robot.joint_names)})"
         + (f", locked {dict(robot.locked_joints)}" if robot.locked_joints else ""))
     res = identify_samples(robot, train, val, variants, rotor_inertia=args.rotor_inertia, moving=args.moving, log=log)
+    res["resample_hz"] = rate
     log(format_report(res))
     if args.out:
         label = next(lbl for lbl, m, _ in variants if m == "lmi")

@@ -42,12 +42,13 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from benchmark.data.ur10e import default_root
 from identification import _fast
 from identification import regressor as reg
 from identification.robot import RobotModel, cura6, from_urdf
 
 REPO = Path(__file__).resolve().parents[1]
-UR10E_URDF = REPO.parent / "shared" / "data" / "ur10e" / "ur10e.urdf"
+UR10E_URDF = default_root() / "ur10e.urdf"
 TARGET_LOOP_OVER_BATCHED = 4.0  # a/b >= 4
 TARGET_OBS_OVER_TORQUE = 3.0  # c/b <= 3
 

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.data.motion import moving_mask, moving_thresholds
-from benchmark.data.preprocess import acceleration
+from benchmark.data.preprocess import FILTERS, acceleration
 from benchmark.data.schema import Clip
 from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of
 from identification.identify import IdentifiedModel, identify
@@ -213,7 +213,7 @@ def cli_main(argv: list[str] | None = None) -> int:
                     help="dataset folder (default $TORQUEBENCH_UR10E or <repo>/../shared/data/ur10e)")
     ap.add_argument("--gains", default="all", choices=["all", *sorted(GAIN_SETS)],
                     help="gain set(s) of the validation table (default: one table per set)")
-    ap.add_argument("--filter", default="zero_phase", choices=("zero_phase", "causal"),
+    ap.add_argument("--filter", default="zero_phase", choices=FILTERS,
                     help="acceleration filter (benchmark.data.preprocess)")
     ap.add_argument("--json", default=None, help="write the results as JSON here")
     ap.add_argument("--urdf", default=None,

@@ -65,7 +65,9 @@ import numpy as np
 import scipy.optimize
 
 from identification.parameters import FRICTION_ORDER
-from identification.regressor import DEFAULT_COULOMB_EPS
+
+#: rad/s; Coulomb friction uses tanh(qd / eps) (smooth sign); eps = 0 gives sign(qd) (the regressor's too)
+DEFAULT_COULOMB_EPS = 0.01
 
 
 def smooth_sign(qd: np.ndarray, eps: float = DEFAULT_COULOMB_EPS) -> np.ndarray:

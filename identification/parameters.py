@@ -119,3 +119,19 @@ def min_pseudo_inertia_eigs(theta: np.ndarray, n_bodies: int) -> np.ndarray:
     return np.array(
         [np.linalg.eigvalsh(pseudo_inertia(theta[N_INERTIAL * j : N_INERTIAL * (j + 1)]))[0] for j in range(n_bodies)]
     )
+
+
+def perturbed_model(model: pin.Model, rng: np.random.Generator, mass_dev: float, com_dev: float,
+                    inertia_dev: float) -> pin.Model:
+    """A copy of ``model`` with physically consistent link inertias off the given ones, drawn from ``rng`` link by
+    link (mass, then COM, then inertia): mass x (1 + U(+-mass_dev)), centre of mass + U(+-com_dev) [m] per axis,
+    rotational inertia about the COM x (1 + U(+-inertia_dev)) (a positive scaling of a PSD matrix). The one
+    definition of a "true" arm off its nominal model (the CURA6 twin's, the identification sweep's)."""
+    out = model.copy()
+    for j in range(1, out.njoints):
+        ine = out.inertias[j]
+        m = ine.mass * (1.0 + rng.uniform(-mass_dev, mass_dev))
+        c = np.asarray(ine.lever) + rng.uniform(-com_dev, com_dev, 3)
+        i_c = np.asarray(ine.inertia) * (1.0 + rng.uniform(-inertia_dev, inertia_dev))
+        out.inertias[j] = pin.Inertia(m, c, i_c)
+    return out

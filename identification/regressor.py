@@ -32,9 +32,8 @@ import numpy as np
 import pinocchio as pin
 
 from identification import _fast
+from identification.friction import DEFAULT_COULOMB_EPS  # noqa: F401 (re-exported; the one definition)
 from identification.parameters import N_INERTIAL, check_friction_kinds
-
-DEFAULT_COULOMB_EPS = 0.01  # rad/s; Coulomb friction uses tanh(qd / eps) (smooth sign); eps = 0 gives sign(qd)
 
 
 @dataclass(frozen=True)

@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmark.data.ur10e import default_root
+
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO.parent / "shared" / "data"
-UR10E_DIR = SHARED_DATA / "ur10e"
+UR10E_DIR = default_root()  # the one definition of where the UR10e data lives ($TORQUEBENCH_UR10E or ../shared)
 
 
 def require_shared(path: Path) -> Path:

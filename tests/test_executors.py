@@ -73,6 +73,6 @@ def test_killed_worker_is_retried_once_then_failed(tmp_path, monkeypatch) -> Non
     logs: list[str] = []
     out = dict(executors.run_local(ctx, units, list(range(len(units))), workers=1, log=logs.append))
     by = {units[i].predictor: rec for i, rec in out.items()}
-    assert by["persistence"]["status"] == "ok" and "metrics" in by["persistence"]
+    assert by["persistence"]["status"] == "ok" and "pred" in by["persistence"]["_outputs"]  # scored by the driver
     assert by["arx_inc"]["status"] == "failed" and "died twice" in by["arx_inc"]["failure"]
     assert sum("retrying" in m for m in logs) >= 2

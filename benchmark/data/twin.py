@@ -1,4 +1,4 @@
-"""The CURA6 twin: a SIMULATED CURA6-like dataset (SPEC part 7), used when the real CURA6 release is absent.
+"""The CURA6 twin: a SIMULATED CURA6-like dataset, used when the real CURA6 release is absent.
 
 Every number computed from it is from simulated data and must be labelled so.
 
@@ -46,12 +46,8 @@ With 91 clips each group A, B, C has 28-29 clips, so each of the paper's three s
 Deterministic: clip ``k`` draws from ``numpy.random.default_rng([seed, role, k])``. The cache key is the config
 plus :data:`VERSION`: bump VERSION whenever the generator's code changes what it produces.
 
-Calibration (seed 0, ``python -m benchmark twin``; SIMULATED): per-set maxima stay below the paper's on joint 1
-(~40-55 Nm against 81-117: joint 1 carries no gravity, only inertia and friction) and joint 3 (~60-80 against
-103-127: its gravity torque is below joint 2's on this arm); joint 2 lands within -12..+23 %; wrist joints 4-5
-lie above (up to ~2x on joint 4: the static torque of a 4 kg payload on this wrist geometry alone is ~17 Nm);
-joint 6 slightly below. The classical residual (OLS, unknown payload) is ~2.5-15 % of each joint's maximum. The
-summary prints the exact gaps.
+How the generated data compares with the paper's (per-set maxima, noise floor, classical residual) is measured by
+``python -m benchmark twin`` (:func:`twin_summary`); the figures of one run are in ``docs/twin.md``.
 """
 
 from __future__ import annotations
@@ -60,6 +56,7 @@ import argparse
 import json
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -69,7 +66,7 @@ import pinocchio as pin
 from benchmark.data.schema import Clip, ClipMeta
 from benchmark.data.splits import SETS
 from benchmark.data.ur10e import UR10E_DRIVE_GAINS
-from identification.robot import CURA6_GEAR_RATIO, Payload, RobotModel, cura6
+from identification.robot import CURA6_GEAR_RATIO, CURA6_MOTOR_CONSTANT, Payload, RobotModel, cura6
 
 GENERATOR = "torquebench.cura6_twin"
 VERSION = "1.0"
@@ -77,7 +74,7 @@ VERSION = "1.0"
 #: UR10e at-rest torque noise [Nm] and its drive gains [Nm/A]: the calibration source of the current noise
 UR10E_REST_NOISE_NM = np.array([0.46, 0.41, 0.20, 0.13, 0.13, 0.13])
 UR10E_REST_NOISE_A = UR10E_REST_NOISE_NM / UR10E_DRIVE_GAINS
-NOISE_STD_NM = UR10E_REST_NOISE_A * (np.array([0.19, 0.19, 0.19, 0.11, 0.11, 0.11]) * CURA6_GEAR_RATIO)
+NOISE_STD_NM = UR10E_REST_NOISE_A * (CURA6_MOTOR_CONSTANT * CURA6_GEAR_RATIO)
 
 #: the paper's implied maximum operating torque per set (MAE / error%, Tables III, IV, V) [Nm]
 PAPER_MAXIMA = {name: np.array(s.paper_maxima_nm) for name, s in SETS.items()}
@@ -151,15 +148,11 @@ class TruePlant:
 
 def true_plant(config: TwinConfig) -> TruePlant:
     """The true arm: nominal CURA6 perturbed as documented in the module docstring (physically consistent)."""
+    from identification.parameters import perturbed_model
+
     nominal = cura6()
     rng = np.random.default_rng([config.param_seed, 7])
-    model = nominal.model.copy()
-    for j in range(1, model.njoints):
-        ine = model.inertias[j]
-        m = ine.mass * (1.0 + rng.uniform(-config.mass_dev, config.mass_dev))
-        c = np.asarray(ine.lever) + rng.uniform(-config.com_dev, config.com_dev, 3)
-        i_c = np.asarray(ine.inertia) * (1.0 + rng.uniform(-config.inertia_dev, config.inertia_dev))
-        model.inertias[j] = pin.Inertia(m, c, i_c)
+    model = perturbed_model(nominal.model, rng, config.mass_dev, config.com_dev, config.inertia_dev)
     robot = replace(nominal, model=model, name="cura6_true")
     rotor = nominal.rotor_inertia * (1.0 + rng.uniform(-config.rotor_dev, config.rotor_dev, nominal.n))
     return TruePlant(robot=robot, rotor_inertia=rotor, nominal=nominal)
@@ -404,6 +397,65 @@ def load_twin(config: TwinConfig | None = None, cache_dir: str | Path | None = N
 
 
 # --- summary / CLI ---------------------------------------------------------------------------------------------
+def twin_summary(clips: Sequence[Clip], config=None) -> str:
+    """Per-split summary of a twin dataset (clearly labelled SIMULATED)."""
+    from benchmark.data.splits import paper_split
+    from benchmark.data.summary import _fmt, classical_residual, describe_clips, fit_classical, noise_floor
+
+    config = config or TwinConfig()
+    lines = ["=" * 100, "CURA6 TWIN -- SIMULATED DATA (not the real CURA6 dataset); every figure below is simulated",
+             "=" * 100]
+    dev = parameter_deviation(true_plant(config))
+    lines.append("true vs nominal parameters: mass ratio " + _fmt(dev["mass_ratio"], 6, 3) + "; COM shift [m] "
+                 + _fmt(dev["com_shift_m"], 6, 3) + "; inertia ratio " + _fmt(dev["inertia_ratio"], 6, 3)
+                 + "; rotor ratio " + _fmt(dev["rotor_ratio"], 6, 3))
+    lines.append(f"current noise x{config.noise_scale:g}: std at rest [Nm] "
+                 + _fmt(NOISE_STD_NM * config.noise_scale, 6, 3) + "  (UR10e-calibrated, scaled by K1 K2)")
+    for role in ("train", "test"):
+        lines.append(describe_clips([c for c in clips if c.meta.role == role], f"all {role}"))
+    lines.append("")
+    t0 = time.perf_counter()
+    predict = fit_classical([c for c in clips if c.meta.role == "train"], step=16)
+    t_fit = time.perf_counter() - t0
+    n = clips[0].q.shape[1]
+    lines.append("joint:                              " + " ".join(f"{'j' + str(j + 1):>7}" for j in range(n)))
+    for name in SETS:
+        try:
+            sp = paper_split(clips, name, n_train=min(15, _count(clips, name, "train")),
+                             n_test=min(15, _count(clips, name, "test")))
+        except ValueError as exc:
+            lines.append(f"{name}: {exc}")
+            continue
+        picked = [c for c in clips if c.meta.name in set(sp.picked_train) and c.meta.role == "train"]
+        both = picked + sp.test
+        lines.append(f"--- {name} [{sp.rule}] ---")
+        lines.append(describe_clips(picked, "  train (15 picked)"))
+        lines.append(describe_clips(sp.test, "  test"))
+        tmax = np.max([np.abs(c.tau).max(axis=0) for c in both], axis=0)
+        paper = PAPER_MAXIMA[name]
+        lines.append("  max |tau| twin [Nm]                " + _fmt(tmax))
+        lines.append("  max |tau| paper [Nm]               " + _fmt(paper))
+        lines.append("  gap twin - paper [Nm]              " + _fmt(tmax - paper))
+        if all("tau_true" in c.extra for c in both):
+            lines.append("  noise floor MAE [Nm]               " + _fmt(noise_floor(sp.test), 7, 3))
+        mae, rms = classical_residual(picked, sp.test, predict=predict)
+        lines.append("  classical residual MAE [Nm]        " + _fmt(mae, 7, 2))
+        lines.append("  classical residual MAE [% of max]  " + _fmt(100 * mae / tmax))
+        lines.append("  classical residual RMS [% of max]  " + _fmt(100 * rms / tmax))
+    lines.append("(classical = OLS on the base parameters of the nominal CURA6 + viscous/Coulomb friction, identified"
+                 " once on all training clips (every 16th sample, mixed payloads, payload unknown, zero-phase"
+                 f" acceleration; {t_fit:.1f} s), evaluated on each set's test clips)")
+    lines.append("Where the twin stays below the paper's maxima (joint 1: no gravity load; joint 3: its gravity torque"
+                 " is below joint 2's on this arm), the physics is kept plausible and the gap is printed instead.")
+    return "\n".join(lines)
+
+
+def _count(clips: Sequence[Clip], name: str, role: str) -> int:
+    from benchmark.data.splits import in_set
+
+    return sum(1 for c in clips if c.meta.role == role and in_set(c, name))
+
+
 def cli_main(argv: list[str] | None = None) -> int:
     """``python -m benchmark twin [--seed S] [--noise-scale X] [--refresh] [--small]``: generate/reuse, summarise."""
     ap = argparse.ArgumentParser(prog="python -m benchmark twin", description=cli_main.__doc__)
@@ -420,8 +472,6 @@ def cli_main(argv: list[str] | None = None) -> int:
         cfg = TwinConfig(seed=args.seed, noise_scale=args.noise_scale)
     info: dict = {}
     clips = load_twin(cfg, cache_dir=args.cache, refresh=args.refresh, info=info)
-    from benchmark.data.summary import twin_summary
-
     how = "generated and cached" if info["generated"] else "loaded from the cache"
     print(f"dataset: {info['folder']}  ({how} in {info['seconds']:.1f} s)")
     print(twin_summary(clips, cfg))

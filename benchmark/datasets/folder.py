@@ -39,13 +39,14 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.config import ConfigError, config_hash
+from benchmark.data.splits import VAL_MODES
+from benchmark.data.store import config_hash
 from benchmark.datasets.base import Dataset
+from benchmark.errors import ConfigError
 from benchmark.store import atomic_write_json
 
 MANIFEST_NAMES = ("dataset.json", "dataset.toml")
 ROLES = ("train", "test", "identification", "validation")
-VAL_MODES = ("clip", "block")
 SUPPORTED_ORDER = 2  # benchmark.data.preprocess.FILTER_ORDER
 FORMAT_VERSION = 1
 
@@ -567,8 +568,11 @@ class FolderDataset(Dataset):
             if len(clip) > 2:
                 dt = float(np.median(np.diff(clip.t)))
                 if abs(dt * m.rate_hz - 1.0) > 0.02:
+                    ms = abs(dt * m.rate_hz / 1000.0 - 1.0) <= 0.02
                     raise BadInputError(f"{path}: median time step {dt:.6g} s ({1 / dt:.4g} Hz), but {m.file} key "
-                                        f"'rate_hz' = {m.rate_hz:g} Hz")
+                                        f"'rate_hz' = {m.rate_hz:g} Hz" + (
+                                            f"; column 't' looks like milliseconds (a step of {dt:.6g} ms): t must "
+                                            "be in seconds [s]" if ms else ""))
             if m.resample_hz is not None:
                 clip = resample_clip(clip, m.resample_hz)
             if "qdd" in clip.extra:

@@ -7,8 +7,9 @@ from dataclasses import fields
 
 import numpy as np
 
-from benchmark.config import ConfigError, config_hash
+from benchmark.data.store import config_hash
 from benchmark.datasets.base import Dataset
+from benchmark.errors import ConfigError
 from benchmark.store import atomic_write_json
 
 
@@ -111,7 +112,7 @@ class TwinDataset(Dataset):
         return clip.extra.get("tau_true")
 
     def summary(self, runner) -> str | None:
-        from benchmark.data.summary import twin_summary
+        from benchmark.data.twin import twin_summary
 
         return twin_summary(self._clips, self._tc)
 

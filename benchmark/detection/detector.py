@@ -60,6 +60,8 @@ import numpy as np
 
 from benchmark.detection.contacts import Contact
 
+#: the tail models of the threshold extrapolation (``detection.tail``)
+TAILS = ("exponential", "gpd")
 #: base-level quantiles tried for the peaks-over-threshold fit, in this order
 POT_QUANTILES = (0.99, 0.98, 0.95, 0.9, 0.8, 0.5)
 XI_RANGE = (0.0, 0.5)
@@ -232,7 +234,7 @@ def _extrapolated_level(a: np.ndarray, rows: Rows, rate_per_h: float, min_cluste
     elif tail == "exponential":
         xi, sigma = 0.0, float(np.mean(exc))
     else:
-        raise ValueError(f"tail must be 'exponential' or 'gpd', got {tail!r}")
+        raise ValueError(f"tail must be one of {TAILS}, got {tail!r}")
     ratio = lam_u / rate_per_h
     if abs(xi) < 1e-6:
         return u + sigma * math.log(ratio)

@@ -1,8 +1,9 @@
 """Collision detection as the downstream test of a joint-torque model (:mod:`benchmark.detection`).
 
-A torque model is worth what the contact detector built on it is worth. Per unit (main group, first seed:
-:func:`evaluate_unit`, called from :func:`benchmark.stages.units.run_unit`), the fitted predictor's residual
-``r = tau_measured - predicted`` is computed on
+A torque model is worth what the contact detector built on it is worth. Per unit (main group, first seed), the
+fitted predictor's residual ``r = tau_measured - predicted`` is computed (:func:`unit_residuals`, in the unit's
+worker; stored, and computed again by the stored predictor only when :func:`inputs_ident` changes) and scored by
+the driver (:func:`score_unit`, from :mod:`benchmark.stages.score`; :func:`evaluate_unit` does both) on
 
 * the split's **contact-free validation** clips (all their windows, targets ``W_max..T-1`` of each clip): the
   per-joint thresholds are set there for ``detection.false_alarms_per_h`` false alarms per hour
@@ -43,6 +44,7 @@ and thresholded on the UR10e excitation runs, MEASURED data, labelled so).
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import traceback
 from dataclasses import dataclass, field
@@ -53,27 +55,6 @@ import numpy as np
 from benchmark.detection.contacts import Contact, ContactSpec, Injection, inject
 from benchmark.detection.detector import Rows, free_mask, roc, score, set_thresholds, smooth
 from benchmark.stages.windows import max_window, trimmed_windows
-
-#: the ``detection`` config section with its defaults (keys missing from a run's config take these)
-DEFAULTS: dict = {
-    "enabled": True,
-    "false_alarms_per_h": 1.0,  # configured false-alarm rate [1/h of recording, moving and resting]
-    "smoothing_samples": 1,  # causal moving average of the residual [samples]; 1 = raw
-    "merge_s": 1.0,  # alarms closer than this are one event [s]
-    "grace_s": 0.25,  # a contact counts as detected up to this long after its end [s]
-    "guard_s": 1.0,  # samples after a contact excluded from the false-alarm count [s] (at least W_max + smoothing)
-    "min_events": 5,  # thresholds are read off the data when it holds this many events, else extrapolated
-    "tail": "exponential",  # tail model of the extrapolation: "exponential" or "gpd" (benchmark.detection.detector)
-    "roc_factors": [0.1, 10.0, 25],  # ROC: thresholds x geomspace(lo, hi, n) factors around the configured ones
-    "trace_pre_s": 1.0,  # residual trace around a contact: before its onset [s]
-    "trace_post_s": 1.0,  # and after its end [s]
-    "contacts": {"seed": 0, "kinds": ["impulse", "sustained"], "levels": [0.05, 0.1, 0.2, 0.4],
-                 "impulse_s": 0.08, "sustained_s": [1.0, 3.0], "ramp_s": 0.2, "gap_s": [2.0, 5.0],
-                 "search_s": 5.0, "repeats": 1, "fill": True, "max_replicas": 8},
-    "observer": {"enabled": True, "gain_hz": 5.0, "method": "lmi", "friction": "viscous_coulomb",
-                 "rotor_inertia": True},
-    "ur10e_pushes": {"enabled": True, "pre_s": 0.5, "post_s": 1.0},
-}
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -87,8 +68,20 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 def detection_config(cfg: dict) -> dict:
-    """The run's ``detection`` section over :data:`DEFAULTS`."""
-    return _merge(DEFAULTS, cfg.get("detection", {}) or {})
+    """The run's ``detection`` section over the defaults, which are the schema profile's (``paper.json``, keys
+    documented in ``benchmark/profiles/README.md``): one place for them."""
+    return _merge(_defaults(), cfg.get("detection", {}) or {})
+
+
+@functools.cache
+def _schema_detection() -> dict:
+    from benchmark.config import schema
+
+    return schema()["detection"]
+
+
+def _defaults() -> dict:
+    return copy.deepcopy(_schema_detection())
 
 
 def _clean(obj):
@@ -367,23 +360,57 @@ def _unit_windows(runner, unit, data: SplitData):
     return out
 
 
-def evaluate_unit(runner, unit, pred_obj) -> dict:
-    """Detection scores of a fitted predictor (module docstring); a failure is recorded, never raised."""
+#: keys of the ``detection`` section that only score residuals: changing them rescores, it predicts nothing again
+#: (every other key, e.g. the contacts, decides the injected test clips the predictors are run on)
+SCORING_KEYS = ("enabled", "false_alarms_per_h", "merge_s", "grace_s", "min_events", "tail", "roc_factors",
+                "trace_pre_s", "trace_post_s", "observer")
+
+
+def inputs_ident(cfg: dict) -> dict:
+    """What decides a unit's predictions on the detection windows besides the fitted predictor: the ``detection``
+    settings that shape the injected clips and the detection code (:data:`benchmark.cache.DETECTION_SOURCES`)."""
+    from benchmark.cache import DETECTION_SOURCES, code_version
+
+    dc = detection_config(cfg)
+    return {"settings": {k: v for k, v in dc.items() if k not in SCORING_KEYS},
+            "code": code_version(DETECTION_SOURCES)}
+
+
+def unit_residuals(runner, unit, pred_obj) -> dict:
+    """The fitted predictor's residuals ``measured - predicted`` [Nm] on the unit's detection windows:
+    ``{"val", "test", "push"}`` (``push``: None without push recordings), or ``{"failure": reason}``; never raises."""
+    try:
+        data = split_data(runner, unit.split, unit.noise_scale)
+        wv, wt, wp = _unit_windows(runner, unit, data)
+        out = {"val": wv.y - np.asarray(pred_obj.predict(wv), float),
+               "test": wt.y - np.asarray(pred_obj.predict(wt), float),
+               "push": None if wp is None else wp.y - np.asarray(pred_obj.predict(wp), float)}
+        if not (np.all(np.isfinite(out["val"])) and np.all(np.isfinite(out["test"]))):
+            raise FloatingPointError("non-finite predictions on the detection windows")
+        return out
+    except Exception as exc:  # noqa: BLE001 - a unit's detection failure is recorded, the run goes on
+        return {"failure": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=6)}
+
+
+def score_unit(runner, unit, resid: dict) -> dict:
+    """Detection scores (module docstring) of a unit's residuals on its detection windows (:func:`unit_residuals`);
+    a failure is recorded, never raised."""
+    if "failure" in resid:
+        return {"status": "failed", "failure": resid["failure"], "traceback": resid.get("traceback", "")}
     try:
         dc = detection_config(runner.cfg)
         data = split_data(runner, unit.split, unit.noise_scale)
-        wv, wt, wp = _unit_windows(runner, unit, data)
-        r_val = wv.y - np.asarray(pred_obj.predict(wv), float)
-        r_test = wt.y - np.asarray(pred_obj.predict(wt), float)
-        r_push = None if wp is None else wp.y - np.asarray(pred_obj.predict(wp), float)
-        if not (np.all(np.isfinite(r_val)) and np.all(np.isfinite(r_test))):
-            raise FloatingPointError("non-finite predictions on the detection windows")
-        res = evaluate_residuals(data, r_val, r_test, dc, r_push)
+        res = evaluate_residuals(data, resid["val"], resid["test"], dc, resid.get("push"))
         res["label"] = runner.dataset.label
         return _clean(res)
     except Exception as exc:  # noqa: BLE001 - a unit's detection failure is recorded, the run goes on
         return {"status": "failed", "failure": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=6)}
+
+
+def evaluate_unit(runner, unit, pred_obj) -> dict:
+    """Detection scores of a fitted predictor: :func:`score_unit` of :func:`unit_residuals`."""
+    return score_unit(runner, unit, unit_residuals(runner, unit, pred_obj))
 
 
 # --- reference detectors ------------------------------------------------------------------------------------------
@@ -455,7 +482,7 @@ def ur10e_observer_detection(runner) -> dict | None:
     """The observer on the UR10e pushes when the run's dataset has none (MEASURED data, labelled so): identified on
     the UR10e excitation runs (80 % of each), thresholds on their last 20 %, the run's false-alarm rate; at the UR10e
     plugin's rate (``ur10e.decimate``). None when disabled or the data are absent."""
-    from benchmark.datasets.ur10e import SPLIT, UR10eDataset
+    from benchmark.datasets.ur10e import UR10eDataset
     from benchmark.detection.labels import collision_files
     from benchmark.detection.observer import dynamics_from_identified, identify_for_observer
 
@@ -469,7 +496,7 @@ def ur10e_observer_detection(runner) -> dict | None:
         return None
     try:
         splits, _ = ds.load(cfg, 1.0, log=lambda *a: None)
-        sp = splits[SPLIT]
+        sp = splits[ds.default_split(cfg)]
         rate = ds.rate_hz(cfg)
         w_max = max_window(cfg)
         oc = dc["observer"]

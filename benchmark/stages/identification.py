@@ -5,17 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from benchmark import metrics as metrics_mod
-from benchmark.config import config_hash
+from benchmark.data.store import config_hash
+from identification.identify import relative_error_pct
 
 #: the identification variants every identification stage reports: (label, method, friction)
 VARIANTS = (("OLS + viscous/Coulomb", "ols", "viscous_coulomb"), ("WLS + viscous/Coulomb", "wls", "viscous_coulomb"),
             ("LMI + viscous/Coulomb", "lmi", "viscous_coulomb"), ("LMI + cubic", "lmi", "cubic"),
             ("LMI + Stribeck", "lmi", "stribeck"))
-
-
-def relative_error_pct(pred: np.ndarray, tau: np.ndarray) -> float:
-    """The identification papers' relative error ``100 ||e||_F / ||tau||_F`` [%]."""
-    return float(100.0 * np.linalg.norm(pred - tau) / max(np.linalg.norm(tau), 1e-12))
 
 
 def identify_variant(robot, run, method: str, friction: str, test_sets: dict) -> tuple[dict, dict]:

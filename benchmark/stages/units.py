@@ -1,4 +1,7 @@
-"""One unit of work: fit on the training windows (early stopping on validation), predict the test windows, score.
+"""One unit of work: fit on the training windows (early stopping on validation), predict the test windows.
+
+The unit returns its fitted predictor and its predictions; the driver stores them (:mod:`benchmark.artifacts`) and
+scores them (:mod:`benchmark.stages.score`), so the metrics and the detector are not part of a unit's key.
 
 A unit whose training fails (:class:`learners.convergence.TrainingFailed`, or any exception raised while fitting or
 predicting) is never a result: its record has ``status = "failed"`` and the reason, no metrics, and the run goes on
@@ -13,29 +16,36 @@ import traceback
 
 import numpy as np
 
-from benchmark import metrics as metrics_mod
-from benchmark.config import ConfigError
+from benchmark.artifacts import model_bytes
+from benchmark.errors import ConfigError
 
-#: config keys of ``training`` passed to the predictors that take them
+#: the key of a worker's record holding the unit's outputs (arrays, predictor bytes) for the driver to store
+OUTPUTS = "_outputs"
+
+#: config keys of ``training`` that are :class:`learners.training.Training` fields and change results (so part of
+#: a unit's key); ``training.progress`` is given to networks too, outside the key
 TRAINING_KEYS = ("max_epochs", "patience", "min_rel_improvement", "lr", "batch_size", "max_train_windows",
                  "epoch_windows", "lr_schedule", "train_mode", "n_threads", "device")
 
 
 def predictor_options(cfg: dict, name: str) -> dict:
-    """Constructor arguments of predictor ``name`` in this run (training budget where the class takes it)."""
-    from learners.registry import REGISTRY
+    """Options of predictor ``name`` in this run, flat (JSON, part of the unit key): for a network (class tag
+    ``is_network``) the ``training`` settings, for a physics predictor (``needs_robot``) the identification budget
+    ``max_samples``, then ``predictor_options.<name>``. :func:`learners.registry.make` maps the flat training
+    settings onto the predictor's :class:`learners.training.Training`."""
+    from learners.registry import REGISTRY, option_names
 
     if name not in REGISTRY:
         raise ConfigError(f"unknown predictor {name!r} in the config; valid: {', '.join(REGISTRY)}")
     cls = REGISTRY[name][0]
-    valid = set(cls._param_names())
-    opts = {k: v for k, v in cfg["training"].items() if k in valid and k in TRAINING_KEYS}
+    valid = set(option_names(name))
+    opts = {k: cfg["training"][k] for k in TRAINING_KEYS} if cls.is_network else {}
     over = cfg["predictor_options"].get(name, {})
     bad = sorted(set(over) - valid)
     if bad:
         raise ConfigError(f"predictor_options.{name}: unknown option(s) {bad}; valid: {sorted(valid)}")
     opts.update(over)
-    if "max_samples" in valid and "max_samples" not in opts:
+    if cls.needs_robot and "max_samples" not in opts:
         opts["max_samples"] = cfg["training"]["max_identification_samples"]
     return opts
 
@@ -46,22 +56,21 @@ def detection_applies(cfg: dict, unit) -> bool:
 
 
 def run_unit(runner, unit, data) -> dict:
-    """The unit's record: key, status, metrics (not when failed), timings, learning curve, trace."""
-    import torch
-
+    """The unit's record: key, status, timings, learning curve, and (not when failed) under :data:`OUTPUTS` the
+    fitted predictor (safe-format bytes), the test predictions and targets, and the detection residuals where
+    :func:`detection_applies`. Scoring is not done here (:mod:`benchmark.stages.score`)."""
     from learners.convergence import TrainingFailed
-    from learners.registry import make
+    from learners.registry import REGISTRY, make
 
     cfg = runner.cfg
     opts = predictor_options(cfg, unit.predictor)
-    valid = set(type(make(unit.predictor))._param_names())
-    if "seed" in valid:
+    cls = REGISTRY[unit.predictor][0]
+    if "seed" in cls._param_names():  # the seed parameter (scikit-learn's random_state); fit scopes it
         opts["seed"] = unit.seed
-    if "robot" in valid:
+    if cls.needs_robot:
         opts["robot"] = runner.robot
-    if "progress" in valid:
+    if cls.is_network:
         opts["progress"] = bool(cfg["training"]["progress"])
-    torch.manual_seed(unit.seed)
     rec: dict = {**unit.key(), "n_train": len(data.train), "n_val": len(data.val), "n_test": len(data.test),
                  "simulated": runner.dataset.simulated, "status": "ok"}
     pred_obj = make(unit.predictor, **opts)
@@ -74,6 +83,11 @@ def run_unit(runner, unit, data) -> dict:
         rec["predict_s"] = time.perf_counter() - t0
         if not np.all(np.isfinite(pred)):
             raise FloatingPointError("non-finite predictions on the test windows")
+        std_of = getattr(pred_obj, "predict_std", None)  # a predictive std [Nm] (learners.semiparametric)
+        std = std_of(data.test) if callable(std_of) else None
+        if std is not None:  # per joint: mean std and the share of test samples inside the 95 % interval
+            rec["predictive"] = {"mean_std": np.mean(std, axis=0).tolist(),
+                                 "coverage_95": np.mean(np.abs(pred - data.test.y) <= 1.959964 * std, axis=0).tolist()}
     except TrainingFailed as exc:
         rec.update(status="failed", failure=f"training failed: {exc.reason}", fit_s=time.perf_counter() - t0,
                    training=exc.report.to_dict())
@@ -86,17 +100,19 @@ def run_unit(runner, unit, data) -> dict:
     if training is not None:
         rec["training"] = training
         rec["status"] = training["status"]
-    rec["metrics"] = metrics_mod.compute_all(pred, data.test.y, data.test.moving)
-    if detection_applies(cfg, unit):
-        from benchmark.stages import detection as detection_stage
-
-        rec["detection"] = detection_stage.evaluate_unit(runner, unit, pred_obj)
     n_params = getattr(pred_obj, "n_parameters_", None)
     if n_params is not None:
         rec["n_parameters"] = int(n_params)
-    tr = cfg["traces"]
-    if (unit.group == "main" and unit.split == runner.trace_split and unit.seed == cfg["seeds"][0]
-            and unit.predictor in tr["predictors"]):
-        sel = np.flatnonzero(data.test.clip_id == 0)[: int(tr["samples"])]
-        rec["trace"] = {"pred": pred[sel].tolist(), "y": data.test.y[sel].tolist()}
+    try:
+        model = model_bytes(pred_obj)
+    except Exception as exc:  # noqa: BLE001 - a result must be storable (and rescorable): else it is none
+        rec.update(status="failed", failure=f"the fitted predictor cannot be stored: {type(exc).__name__}: {exc}")
+        return rec
+    # what the driver stores (benchmark.artifacts) and scores from (benchmark.stages.score); never in the record
+    rec[OUTPUTS] = {"model": model, "pred": np.asarray(pred, dtype=float), "y": data.test.y,
+                    "moving": data.test.moving, "clip_id": data.test.clip_id}
+    if detection_applies(cfg, unit):
+        from benchmark.stages import detection as detection_stage
+
+        rec[OUTPUTS]["detection"] = detection_stage.unit_residuals(runner, unit, pred_obj)
     return rec

@@ -1,0 +1,138 @@
+"""Scoring, apart from fitting: every number of the tables and the report is computed here from a unit's files.
+
+A unit (:mod:`benchmark.stages.units`) fits and predicts; the driver stores what it returns
+(:func:`store`: the fitted predictor, the test predictions and targets, content-addressed by
+:mod:`benchmark.artifacts`) next to its record. :func:`score_records` then computes, for every unit of the run,
+whether it was fitted now or read back from an earlier run:
+
+* the metrics (:func:`benchmark.metrics.compute_all` on the stored predictions and targets),
+* the trace (predicted vs measured torque on the first test clip, ``traces`` settings),
+* the detection scores (:func:`benchmark.stages.detection.score_unit`) of the unit's residuals on the detection
+  windows. Those residuals are stored too (``units/detection/<hash>.json`` + blobs), keyed by the unit and by what
+  shapes the injected clips (:func:`benchmark.stages.detection.inputs_ident`); when the detection settings or code
+  change they are predicted again by the *stored* predictor (:func:`benchmark.artifacts.load_model`), never refit.
+
+So neither :mod:`benchmark.metrics` nor the detector is part of a unit's key (:data:`benchmark.cache.UNIT_SOURCES`):
+adding a metric or retuning the detector reruns in seconds. A record whose files are missing or do not hash to
+their names is discarded and its unit recomputed (:func:`benchmark.artifacts.check`, in
+:meth:`benchmark.experiment.Runner.run_units`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from benchmark import artifacts
+from benchmark import cache as cache_mod
+from benchmark import metrics as metrics_mod
+from benchmark.stages.units import OUTPUTS, detection_applies
+
+
+def store(runner, unit, rec: dict) -> dict:
+    """Write the outputs a worker returned with ``rec`` (:data:`benchmark.stages.units.OUTPUTS`) and return the
+    record that names them (``artifacts``: ``{name: sha256}``). Driver only."""
+    rec = dict(rec)
+    outs = rec.pop(OUTPUTS, None)
+    if outs is None:
+        return rec
+    out = runner.out
+    arts = {"model": artifacts.put(out, outs["model"], "model")}
+    for name in artifacts.UNIT_ARRAYS:
+        arts[name] = artifacts.put_array(out, outs[name])
+    rec["artifacts"] = arts
+    det = outs.get("detection")
+    if det is not None:
+        save_residuals(runner, unit, det)
+    return rec
+
+
+# --- detection residuals --------------------------------------------------------------------------------------------
+def _residuals_ident(runner, unit) -> dict:
+    from benchmark.stages import detection as detection_stage
+
+    return {"unit": runner.unit_ident(unit), "inputs": detection_stage.inputs_ident(runner.cfg)}
+
+
+def _residuals_path(runner, unit, ident: dict) -> Path:
+    from benchmark.config import config_hash
+
+    return runner.out / "units" / "detection" / f"{config_hash(ident)}.json"
+
+
+def save_residuals(runner, unit, resid: dict) -> None:
+    """Store a unit's detection residuals (or their failure) under the key of :func:`_residuals_ident`."""
+    ident = _residuals_ident(runner, unit)
+    if "failure" in resid:
+        rec = {"failure": resid["failure"], "traceback": resid.get("traceback", "")}
+    else:
+        rec = {k: None if resid.get(k) is None else artifacts.put_array(runner.out, resid[k])
+               for k in ("val", "test", "push")}
+    cache_mod.save_checked(_residuals_path(runner, unit, ident), ident, rec)
+
+
+def residuals(runner, unit, rec: dict) -> dict:
+    """The unit's detection residuals: stored ones when whole and of the current detection settings, else
+    predicted again by the stored predictor (and stored)."""
+    from benchmark.stages import detection as detection_stage
+
+    ident = _residuals_ident(runner, unit)
+    got = cache_mod.load_checked(_residuals_path(runner, unit, ident), ident, runner.log)
+    if got is not None:
+        if "failure" in got:
+            return got
+        try:
+            return {k: None if d is None else artifacts.get_array(runner.out, d) for k, d in got.items()}
+        except artifacts.ArtifactError as exc:
+            runner.log(f"detection residuals of {unit.label()}: {exc}; predicting them again")
+    runner.log(f"detection: {unit.label()}: residuals on the detection windows from its stored predictor (no refit)")
+    try:
+        model = artifacts.load_model(runner.out, rec["artifacts"]["model"])
+    except (artifacts.ArtifactError, ValueError) as exc:
+        return {"failure": f"the stored predictor does not load: {exc}"}
+    resid = detection_stage.unit_residuals(runner, unit, model)
+    save_residuals(runner, unit, resid)
+    return resid
+
+
+# --- scoring ---------------------------------------------------------------------------------------------------------
+def trace(runner, unit, pred: np.ndarray, y: np.ndarray, clip_id: np.ndarray) -> dict | None:
+    """Predicted and measured torque on the first test clip (``traces`` settings: main units of the trace split,
+    first seed, listed predictors); None for other units."""
+    cfg = runner.cfg
+    tr = cfg["traces"]
+    if not (unit.group == "main" and unit.split == runner.trace_split and unit.seed == cfg["seeds"][0]
+            and unit.predictor in tr["predictors"]):
+        return None
+    sel = np.flatnonzero(clip_id == 0)[: int(tr["samples"])]
+    return {"pred": pred[sel].tolist(), "y": y[sel].tolist()}
+
+
+def score_unit(runner, unit, rec: dict) -> dict:
+    """``rec`` with its metrics, trace and detection scores, computed from its stored files."""
+    if rec.get("status") == "failed":
+        return rec
+    out = dict(rec)
+    a = rec["artifacts"]
+    pred, y, moving, clip_id = (artifacts.get_array(runner.out, a[k]) for k in artifacts.UNIT_ARRAYS)
+    split = getattr(runner, "splits", {}).get(unit.noise_scale, {}).get(unit.split)
+    if split is not None and split.test_parts:  # each test part scored on its own (benchmark.stages.windows)
+        from benchmark.stages.windows import score_parts
+
+        out.update(score_parts(split, pred, y, moving, clip_id))
+    else:
+        out["metrics"] = metrics_mod.compute_all(pred, y, moving)
+    tr = trace(runner, unit, pred, y, clip_id)
+    if tr is not None:
+        out["trace"] = tr
+    if detection_applies(runner.cfg, unit):
+        from benchmark.stages import detection as detection_stage
+
+        out["detection"] = detection_stage.score_unit(runner, unit, residuals(runner, unit, rec))
+    return out
+
+
+def score_records(runner, units: list, records: list[dict]) -> list[dict]:
+    """Every unit's record scored (:func:`score_unit`), in the order of ``units``."""
+    return [score_unit(runner, u, r) for u, r in zip(units, records)]
