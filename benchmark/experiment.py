@@ -8,9 +8,13 @@ A *unit* is one predictor trained with one seed on one split/task/window/noise s
 split's test windows. Its result is a checked JSON record (:mod:`benchmark.cache`) in ``<out>/units/`` named by the
 hash of everything that determines it: the unit, the training settings, the predictor options, the dataset id, the
 longest window of the run (it decides the evaluated samples), the acceleration filter's cut-off and the hash of the
-source code the unit runs. A rerun reuses every record that is whole and belongs to its unit (a truncated, foreign or
-edited one is named, discarded and recomputed), so an interrupted benchmark resumes from what it finished. Failed
-units are never cached and never results: they are reported, the other units go on, and the run exits non-zero.
+source code the unit runs; beside it, the fitted predictor and the test predictions (:mod:`benchmark.artifacts`).
+The metrics, traces and detection scores are computed from those files after the units (stage ``scoring``,
+:mod:`benchmark.stages.score`), so they are not part of the key: a new metric or another detector rescores a
+finished run without refitting. A rerun reuses every record that is whole, belongs to its unit and whose files hash
+to the names it holds (a truncated, foreign or edited record or file is named, discarded and its unit recomputed),
+so an interrupted benchmark resumes from what it finished. Failed units are never cached and never results: they
+are reported, the other units go on, and the run exits non-zero.
 
 Executors (``--executor``, config key ``executor``; :mod:`benchmark.executors`): ``serial``, ``local`` (default: a
 process pool, one worker per CPU) or ``ray`` (a Ray cluster). Workers only compute; the driver alone writes the unit
@@ -41,6 +45,7 @@ from benchmark.data.schema import BadInputError
 from benchmark.executors import EXECUTORS
 from benchmark.stages.windows import max_window
 from benchmark.store import REPO_ROOT, atomic_write_json
+from learners.training import DEVICES
 
 DEFAULT_OUT = REPO_ROOT / "reports" / "out"
 
@@ -174,17 +179,16 @@ class Runner:
 
     # --- units -----------------------------------------------------------------------------------------------------
     def unit_ident(self, unit: Unit) -> dict:
-        """Everything that decides a unit's numbers (its cache key)."""
-        from benchmark.stages.units import detection_applies, predictor_options
+        """Everything that decides a unit's fit and predictions (its cache key); not the metrics nor the detector,
+        which score the stored predictions (:mod:`benchmark.stages.score`)."""
+        from benchmark import executors
+        from benchmark.stages.units import predictor_options
 
         training = {k: v for k, v in self.cfg["training"].items() if k != "progress"}
-        ident = {"unit": unit.key(), "training": training, "data": self.data_ids[unit.noise_scale],
-                 "w_max": max_window(self.cfg), "cutoff_hz": self.dataset.cutoff_hz(self.cfg),
-                 "code": self.code_version(), "options": predictor_options(self.cfg, unit.predictor)}
-        if detection_applies(self.cfg, unit):  # these records also hold the unit's detection scores
-            ident["detection"] = self.cfg["detection"]
-            ident["detection_code"] = self.code_version(cache_mod.DETECTION_SOURCES)
-        return ident
+        return {"unit": unit.key(), "training": training, "data": self.data_ids[unit.noise_scale],
+                "w_max": max_window(self.cfg), "cutoff_hz": self.dataset.cutoff_hz(self.cfg),
+                "code": self.code_version(), "options": predictor_options(self.cfg, unit.predictor),
+                "numerics": executors.numerics(executors.unit_threads(self.cfg))}
 
     def unit_path(self, unit: Unit) -> Path:
         return self.out / "units" / f"{config_mod.config_hash(self.unit_ident(unit))}.json"
@@ -194,9 +198,15 @@ class Runner:
             self.n_failed += 1
             self.log(f"unit FAILED: {unit.label()}: {rec.get('failure')}")
         else:
+            from benchmark.stages import score as score_stage
+            from benchmark.stages.units import OUTPUTS
+
+            outs = rec.get(OUTPUTS) or {}
+            mae = float(np.abs(outs["pred"] - outs["y"]).mean(axis=0).sum()) if outs else float("nan")
+            rec = score_stage.store(self, unit, rec)
             cache_mod.save_checked(self.unit_path(unit), self.unit_ident(unit), rec)
             self.log(f"unit done: {unit.label()} [{rec.get('status')}] sum MAE "
-                     f"{rec['metrics']['all']['sum_mae']:.3f} Nm in {rec.get('wall_s', 0.0):.1f} s")
+                     f"{mae:.3f} Nm in {rec.get('wall_s', 0.0):.1f} s")
         bar.update(1)
         bar.set_postfix_str(f"failed {self.n_failed}")
         return rec
@@ -207,6 +217,22 @@ class Runner:
         return UnitContext(cfg=self.cfg, dataset=self.dataset, splits=self.splits, data_ids=self.data_ids,
                            trace_split=self.trace_split, _robot=self._robot)
 
+    def load_unit(self, unit: Unit) -> dict | None:
+        """The unit's stored record when it and the files it names are whole (:mod:`benchmark.artifacts`); else
+        None (a bad record or file is named in the log and the record removed: the unit is recomputed)."""
+        from benchmark import artifacts
+
+        path = self.unit_path(unit)
+        rec = cache_mod.load_checked(path, self.unit_ident(unit), self.log)
+        if rec is None:
+            return None
+        why = artifacts.check(self.out, rec.get("artifacts"))
+        if why is not None:
+            self.log(f"cache: discarding {path} -- {why}; recomputing")
+            path.unlink(missing_ok=True)
+            return None
+        return rec
+
     def run_units(self, units: list[Unit]) -> list[dict]:
         from benchmark import executors
 
@@ -214,7 +240,7 @@ class Runner:
         todo: list[int] = []
         for i, unit in enumerate(units):
             if self.resume:
-                rec = cache_mod.load_checked(self.unit_path(unit), self.unit_ident(unit), self.log)
+                rec = self.load_unit(unit)
                 if rec is not None:
                     records[i] = rec
                     self.n_cached += 1
@@ -236,17 +262,24 @@ class Runner:
             for i, rec in it:
                 records[i] = self._finish(units[i], rec, bar)
         finally:
+            it.close()  # an interrupt in the loop body stops the executor's workers now, not at garbage collection
             bar.close()
         return [records[i] for i in range(len(units))]
 
     # --- the whole run -------------------------------------------------------------------------------------------
     def run(self) -> Path:
-        self.check_inputs()  # a bad dataset file fails here: no lock taken, no earlier output touched
-        with cache_mod.RunLock(self.out, self.log):
-            return self._run()
+        """The whole run. SIGINT, SIGTERM and SIGHUP raise :class:`benchmark.executors.RunInterrupted` (workers
+        stopped, finished units kept, lock released); threads pinned in this process as in every worker."""
+        from benchmark import executors
+
+        with executors.stop_on_signals(), executors.pinned_threads(executors.unit_threads(self.cfg)):
+            self.check_inputs()  # a bad dataset file fails here: no lock taken, no earlier output touched
+            with cache_mod.RunLock(self.out, self.log):
+                return self._run()
 
     def _run(self) -> Path:
         from benchmark.stages import identification as ident_stage
+        from benchmark.stages import score as score_stage
         from benchmark.stages import summary as summary_stage
         from benchmark.stages import tabulate
         from reports.build import build
@@ -266,6 +299,7 @@ class Runner:
         units = enumerate_units(self.cfg, self.dataset)
         self.log(f"{len(units)} units of work ({sum(u.group == 'main' for u in units)} for the main tables)")
         records = self._stage("predictors", self.run_units, units)
+        records = self._stage("scoring", score_stage.score_records, self, units, records)
         results["records"] = records
         results["noise_floor"] = tabulate.noise_floors(self)
         # the earlier run's results.json stays until this run has every unit; the tables and the report are
@@ -319,7 +353,6 @@ class Runner:
             self._stage("dataset", self._load_dataset)
 
 
-
 def cli_main(argv: list[str] | None = None) -> int:
     from benchmark import datasets
 
@@ -337,7 +370,7 @@ def cli_main(argv: list[str] | None = None) -> int:
                     "Ray instance (default: the CPUs)")
     ap.add_argument("--ray-address", default=None, help="Ray cluster address ('auto' for a running cluster; "
                     "default: config ray.address, else a local instance)")
-    ap.add_argument("--device", default=None, choices=["cpu", "cuda", "auto"],
+    ap.add_argument("--device", default=None, choices=DEVICES,
                     help="where networks train (default: config training.device, cpu)")
     ap.add_argument("--no-resume", action="store_true", help="recompute every unit even if cached")
     args = ap.parse_args(argv)
@@ -361,8 +394,19 @@ def cli_main(argv: list[str] | None = None) -> int:
         ds = datasets.get(cfg["dataset"])
         out = DEFAULT_OUT if ds.default_output else DEFAULT_OUT / (
             cfg["dataset"] if cfg["dataset"] in datasets.names() else Path(cfg["dataset"]).name)
+    from benchmark import run_options
+
+    try:  # options config validation cannot see: before any stage, before the lock
+        run_options.check_writable_dir(out, "--out")
+        run_options.check_device(cfg["training"]["device"])
+        if cfg["executor"] == "ray":
+            run_options.check_ray(cfg["ray"]["address"])
+        workers = run_options.check_workers(args.workers, cfg["executor"], cfg["ray"]["address"])
+    except config_mod.ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     try:
-        runner = Runner(cfg, out, resume=not args.no_resume, workers=args.workers)
+        runner = Runner(cfg, out, resume=not args.no_resume, workers=workers)
         runner.run()
     except (config_mod.ConfigError, BadInputError) as exc:  # a bad dataset file, before any stage ran
         print(f"error: {exc}", file=sys.stderr)
@@ -370,10 +414,27 @@ def cli_main(argv: list[str] | None = None) -> int:
     except cache_mod.RunLocked as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 3
-    except KeyboardInterrupt:
-        print("interrupted: finished units are kept; rerun the same command to resume", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM / SIGHUP (benchmark.executors.RunInterrupted)
+        import shlex
+
+        from benchmark.executors import ignore_further_signals
+
+        code = getattr(exc, "exit_code", 130)
+        ignore_further_signals()
+        again = shlex.join(["python", "-m", "benchmark", "run", *(sys.argv[2:] if argv is None else argv)])
+        print(f"interrupted ({signal_name(code - 128)}): finished units are kept in {out / 'units'}; to resume, "
+              f"rerun: {again}", file=sys.stderr)
+        return code
     return 1 if runner.n_failed else 0
+
+
+def signal_name(signum: int) -> str:
+    import signal
+
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
 
 
 def json_str(s: str) -> str:

@@ -45,12 +45,14 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.data.preprocess import FILTERS
 from benchmark.data.schema import BadInputError, Clip
+from identification.identify import METHODS as _SOLVERS
 
 #: columns groups ``<prefix>1..n`` regrouped into one (T, n) array of ``clip.extra``; a partial group is an error
 ACCEL_PREFIX = "qdd"
 REFERENCE_PREFIX = "tau_"
-METHODS = ("ols", "wls", "lmi")
+METHODS = tuple(_SOLVERS)  # the identification methods (identification.identify.METHODS)
 PRIOR_LABEL = "prior (URDF)"
 _NUMBERED = re.compile(r"^(.+?)(\d+)$")
 
@@ -318,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
                     default=None, help="friction model(s) (default viscous_coulomb with --method)")
     ap.add_argument("--cutoff-hz", type=float, default=None,
                     help="acceleration filter cut-off [Hz] (default 2, benchmark.data.preprocess)")
-    ap.add_argument("--filter", default="zero_phase", choices=("zero_phase", "causal"),
+    ap.add_argument("--filter", default="zero_phase", choices=FILTERS,
                     help="acceleration filter (default zero_phase)")
     ap.add_argument("--resample-hz", type=float, default=None, metavar="HZ",
                     help="resample every file to this rate [Hz] (below the files' own) after an anti-alias filter "

@@ -39,13 +39,14 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.config import ConfigError, config_hash
+from benchmark.data.splits import VAL_MODES
+from benchmark.data.store import config_hash
 from benchmark.datasets.base import Dataset
+from benchmark.errors import ConfigError
 from benchmark.store import atomic_write_json
 
 MANIFEST_NAMES = ("dataset.json", "dataset.toml")
 ROLES = ("train", "test", "identification", "validation")
-VAL_MODES = ("clip", "block")
 SUPPORTED_ORDER = 2  # benchmark.data.preprocess.FILTER_ORDER
 FORMAT_VERSION = 1
 
