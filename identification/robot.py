@@ -789,7 +789,9 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
     notes = [f"locked joint {nm!r} ({reasons.get(nm, 'locked')}) at {pos:g}" for nm, pos in locked]
     gain = np.ones(n) if drive_gain is None else np.asarray(drive_gain, dtype=float)
     if gain.shape != (n,):
-        raise ValueError(f"drive_gain must have {n} entries for {path}, got {gain.shape}")
+        raise ValueError(f"drive_gain must have {n} entries for {path}, got {gain.shape} (joints "
+                         f"{', '.join(model.names[j] for j in range(1, model.njoints))}"
+                         + (f"; locked: {locked_text})" if locked else ")"))
     qdd = np.broadcast_to(np.asarray(qdd_max, dtype=float), (n,)).copy()
     names = [model.names[j] for j in range(1, model.njoints)]
     arm = [joints[nm] for nm in names]

@@ -270,6 +270,8 @@ def test_locked_joints_are_named_with_the_reason(arm_path):
     assert any("locked joint 'finger_joint' (prismatic)" in s for s in robot.notes)
     text = robot.describe_joints()
     assert text.startswith("2 joints (j1, j2); locked:") and "finger_joint (prismatic) at 0.01" in text
+    with pytest.raises(ValueError, match=r"drive_gain must have 2 entries .*locked: .*finger_joint \(prismatic\)"):
+        from_urdf(arm_path, base_link="base", lock_joints=["j3"], drive_gain=[1.0, 1.0, 1.0])
 
 
 def test_zero_limits_mean_unspecified_with_a_note(tmp_path, rng):
