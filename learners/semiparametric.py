@@ -28,6 +28,8 @@ causal forecast):
   ``tau(t)`` and ``tau(t) - tau(t-1)`` (7 n).
 * ``"history"``: ``"state"`` + per joint the window's mean velocity (a filtered past velocity) and the velocity
   at the window's first row (the motion history the window holds) (+ 2 n).
+* ``"physics"`` (``mean="physics"`` only): ``"history"`` + per joint the identified model's torque ``cls`` at the
+  last row and ``|cls| tanh(qd / 0.02)`` (a load-dependent friction term, as in harmonic drives) (+ 2 n).
 """
 
 from __future__ import annotations
@@ -43,15 +45,18 @@ from learners.windows import WindowSet, is_forecast
 
 MEANS = ("physics", "none")
 RESIDUALS = ("gp", "rff")
-FEATURES = ("state", "history")
+FEATURES = ("state", "history", "physics")
 #: velocity scale of the smooth Coulomb sign feature tanh(qd / QD_SIGN) [rad/s]
 QD_SIGN = 0.02
 
 
-def features(ws: WindowSet, kind: str = "state") -> np.ndarray:
-    """Inputs of the residual learners (module docstring) ``(B, F)`` from the windows only."""
+def features(ws: WindowSet, kind: str = "state", cls: np.ndarray | None = None) -> np.ndarray:
+    """Inputs of the residual learners (module docstring) ``(B, F)`` from the windows only; ``cls``: the
+    identified model's torque at the last row [Nm] (B, n), needed by ``kind="physics"``."""
     if kind not in FEATURES:
         raise ValueError(f"features must be one of {FEATURES}, got {kind!r}")
+    if kind == "physics" and cls is None:
+        raise ValueError("features='physics' needs the identified model's torque (mean='physics')")
     n = ws.n_joints
     last = np.asarray(ws.x[:, -1], dtype=np.float64)
     q, qd, qdd = last[:, :n], last[:, n:2 * n], last[:, 2 * n:3 * n]
@@ -59,9 +64,11 @@ def features(ws: WindowSet, kind: str = "state") -> np.ndarray:
     if is_forecast(ws.task):
         tau = last[:, 3 * n:4 * n]
         cols += [tau, tau - np.asarray(ws.x[:, -2, 3 * n:4 * n], dtype=np.float64)]
-    if kind == "history":
+    if kind in ("history", "physics"):
         qd_all = np.asarray(ws.x[:, :, n:2 * n], dtype=np.float64)
         cols += [qd_all.mean(axis=1), qd_all[:, 0]]
+    if kind == "physics":
+        cols += [cls, np.abs(cls) * np.tanh(qd / QD_SIGN)]
     return np.concatenate(cols, axis=1)
 
 
@@ -120,12 +127,20 @@ class ResidualPredictor(Predictor):
             return np.asarray(ws.tau_last, dtype=np.float64)
         return np.zeros(ws.y.shape, dtype=np.float64)
 
+    def _features(self, ws: WindowSet) -> np.ndarray:
+        cls = None
+        if self.features == "physics" and self.mean == "physics":
+            cls = self.physics_.cls_rows(ws)[0]
+        return features(ws, self.features, cls)
+
     # --- fit / predict -------------------------------------------------------------------------------------------
     def fit(self, train: WindowSet, val: WindowSet | None = None) -> ResidualPredictor:
         for name, value, allowed in (("mean", self.mean, MEANS), ("residual", self.residual, RESIDUALS),
                                      ("features", self.features, FEATURES)):
             if value not in allowed:
                 raise ValueError(f"{type(self).__name__}: {name} must be one of {allowed}, got {value!r}")
+        if self.features == "physics" and self.mean != "physics":
+            raise ValueError(f"{type(self).__name__}: features='physics' needs mean='physics', got {self.mean!r}")
         forecast = is_forecast(train.task)
         self._check(train, fitting=True, need_tau_last=forecast)
         if val is not None:
@@ -143,14 +158,14 @@ class ResidualPredictor(Predictor):
         if val is None:  # the last block validates, as the networks do
             n_val = max(1, int(round(0.2 * len(train))))
             idx, idx_val = idx[:-n_val], idx[-n_val:]
-            x_val, r_val = features(train, self.features)[idx_val], \
+            x_val, r_val = self._features(train)[idx_val], \
                 (np.asarray(train.y, dtype=np.float64) - self.mean_prediction(train))[idx_val]
         else:
-            x_val = features(val, self.features)
+            x_val = self._features(val)
             r_val = np.asarray(val.y, dtype=np.float64) - self.mean_prediction(val)
         if self.max_fit_samples is not None and idx.size > self.max_fit_samples:
             idx = np.sort(rng.choice(idx, size=self.max_fit_samples, replace=False))
-        x = features(train, self.features)[idx]
+        x = self._features(train)[idx]
         r = (np.asarray(train.y, dtype=np.float64) - self.mean_prediction(train))[idx]
         learner = self._learner()
         if self.residual == "gp":
@@ -173,7 +188,7 @@ class ResidualPredictor(Predictor):
     def predict(self, ws: WindowSet) -> np.ndarray:
         """Joint torques at t+1 [Nm] (B, n): mean + shrunk residual."""
         self._check(ws, need_tau_last=is_forecast(self.task_))
-        return self.mean_prediction(ws) + self.shrink_ * self.learner_.predict(features(ws, self.features))
+        return self.mean_prediction(ws) + self.shrink_ * self.learner_.predict(self._features(ws))
 
     def predict_std(self, ws: WindowSet) -> np.ndarray | None:
         """Predictive standard deviation [Nm] (B, n) of :meth:`predict` (GP residual; calibrated on validation,
@@ -181,7 +196,7 @@ class ResidualPredictor(Predictor):
         self._check(ws, need_tau_last=is_forecast(self.task_))
         if not isinstance(self.learner_, SparseGP):
             return None
-        _, std = self.learner_.predict(features(ws, self.features), return_std=True)
+        _, std = self.learner_.predict(self._features(ws), return_std=True)
         return std * self.std_scale_
 
     # --- save / load ---------------------------------------------------------------------------------------------

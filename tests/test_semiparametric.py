@@ -133,3 +133,8 @@ def test_forecast_mean_and_features(robot, task: str) -> None:
     assert np.allclose(p.mean_prediction(test), cp.predict(test))  # the mean of a forecast is classical persistence
     bare = make("rff_residual", mean="none", n_features=100).fit(train)
     assert np.array_equal(bare.mean_prediction(test), test.tau_last)  # without physics: persistence
+    phys = make("rff_residual", robot=robot, method="ols", friction="none", n_features=100, features="physics")
+    assert phys.fit(train).predict(test).shape == test.y.shape
+    assert phys._features(test).shape == (len(test), 11 * n)  # + cls and |cls| tanh(qd / 0.02)
+    with pytest.raises(ValueError, match="needs mean='physics'"):
+        make("rff_residual", mean="none", features="physics").fit(train)
