@@ -115,12 +115,12 @@ def test_stribeck_normal_path_equals_the_qr_reference(problem):
 
 
 def test_sample_cache_shares_the_normal_equations(problem, monkeypatch):
-    import identification.identify as ident
+    import identification.least_squares as ls
 
     robot, q, qd, qdd, tau = problem
     calls = []
-    real = ident.accumulate_normal
-    monkeypatch.setattr(ident, "accumulate_normal", lambda *a, **k: calls.append(a[1]) or real(*a, **k))
+    real = ls.accumulate_normal
+    monkeypatch.setattr(ls, "accumulate_normal", lambda *a, **k: calls.append(a[1]) or real(*a, **k))
     cache = SampleCache()
     for method in ("ols", "wls", "lmi"):
         identify(robot, q, qd, qdd, tau, method=method, cache=cache)

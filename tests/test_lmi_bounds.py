@@ -13,11 +13,11 @@ from identification.identify import (
     identify,
     perturbed_robot,
     physical_bounds,
-    prior_weight_sweep,
     relative_error_pct,
     simulate_run,
 )
 from identification.parameters import N_INERTIAL
+from identification.prior_sweep import prior_weight_sweep
 from identification.robot import Payload, cura6
 
 NOISE = np.asarray(SWEEP_NOISE)
