@@ -230,3 +230,47 @@ def test_ur10e_config_refuses_bad_folds():
 def test_slice_clip_records_parent():
     c = slice_clip(_clip("a"), 0, 10, "#train")
     assert c.meta.extra["parent"] == "a" and len(c) == 10
+
+
+# --- a dataset folder declares folds ----------------------------------------------------------------------------
+def test_folder_manifest_folds(tmp_path):
+    import json
+    import shutil
+
+    from benchmark import config, datasets
+    from benchmark.datasets.folder import ManifestError
+    from benchmark.example_folder import generate
+
+    src = generate(tmp_path / "ex")
+    m = json.loads((src / "dataset.json").read_text())
+    pool = [c.get("name", Path(c["file"]).stem) for c in m["clips"] if c["role"] in ("train", "test")]
+    m["splits"] = {"iid": {"title": "Leave-clips-out", "train": pool, "folds": 3, "regime": "in_distribution"},
+                   "slow": m["splits"]["slow_to_fast"]}
+    (src / "dataset.json").write_text(json.dumps(m))
+    ds = datasets.get(str(src))
+    cfg = config.load("quick", None, [f"dataset={json.dumps(str(src))}", "seeds=[0]", "window_sweep.enabled=false"])
+    names = ds.split_names(cfg)
+    assert names == ["iid~fold1", "iid~fold2", "iid~fold3", "slow"]
+    assert ds.split_title("iid~fold2")[1] == "Leave-clips-out, fold 2 of 3"
+    splits = ds.build_splits(cfg, log=lambda *a: None)
+    tested = []
+    for i in (1, 2, 3):
+        sp = splits[f"iid~fold{i}"]
+        test, fit, val = set(_names(sp.test)), set(_names(sp.train)), set(_names(sp.val))
+        assert not test & (fit | val) and not fit & val and test | fit | val == set(pool)
+        assert sp.fold == i and sp.n_folds == 3 and sp.regime == "in_distribution" and sp.val_mode == "clip"
+        tested += list(test)
+    assert sorted(tested) == sorted(pool)
+    assert splits["slow"].fold is None
+    for bad, match in (({"train": pool, "folds": 3, "test": pool[:1]}, "leave 'test' out"),
+                       ({"train": pool[:2], "folds": 3}, "more folds"),
+                       ({"train": pool, "folds": 1}, "integer >= 2"),
+                       ({"train": pool, "folds": 2, "regime": "sideways"}, "regime")):
+        dst = tmp_path / f"bad{len(tested)}"
+        tested.append("x")
+        shutil.copytree(src, dst)
+        mm = json.loads((dst / "dataset.json").read_text())
+        mm["splits"] = {"iid": bad}
+        (dst / "dataset.json").write_text(json.dumps(mm))
+        with pytest.raises(ManifestError, match=match):
+            datasets.get(str(dst)).split_names(cfg)
