@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.data.splits import VAL_MODES
+from benchmark.data.splits import REGIMES, VAL_MODES
 from benchmark.data.store import config_hash
 from benchmark.datasets.base import Dataset
 from benchmark.errors import ConfigError
@@ -56,7 +56,7 @@ ROBOT_KEYS = ("urdf", "name", "drive_gains", "lock_joints", "base_link", "tip_li
 ACCEL_KEYS = ("cutoff_hz", "order")
 VALIDATION_KEYS = ("by", "fraction")
 CLIP_KEYS = ("file", "name", "role", "speed_pct", "load_kg")
-SPLIT_KEYS = ("title", "train", "test", "validation")
+SPLIT_KEYS = ("title", "train", "test", "validation", "folds", "regime")
 RULE_KEYS = ("role", "speed_pct", "load_kg")
 
 
@@ -107,13 +107,19 @@ class Rule:
 
 @dataclass(frozen=True)
 class SplitSpec:
-    """A named split: training and test clips (names or a rule), validation mode (None: the manifest's)."""
+    """A named split: training and test clips (names or a rule), validation mode (None: the manifest's).
+
+    With ``folds`` = k, ``train`` is a pool of whole clips and there is no ``test``: k rotating test folds
+    (:func:`benchmark.data.splits.run_folds`), each its own split ``<name>~fold<i>``. ``regime``: what the split
+    tests (:data:`benchmark.data.splits.REGIMES`, "" unspecified)."""
 
     name: str
     title: str
     train: tuple[str, ...] | Rule
-    test: tuple[str, ...] | Rule
+    test: tuple[str, ...] | Rule | None
     validation: str | None = None
+    folds: int | None = None
+    regime: str = ""
 
 
 @dataclass(frozen=True)
@@ -390,7 +396,17 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
         where = f"splits.{sname}"
         ck.keys(s, where, SPLIT_KEYS)
         parts: dict[str, tuple[str, ...] | Rule] = {}
+        folds = s.get("folds")
+        if folds is not None:
+            if not isinstance(folds, int) or isinstance(folds, bool) or folds < 2:
+                raise ck.error(f"{where}.folds", f"= {folds!r}: expected an integer >= 2 (rotating test folds over "
+                                                 "the clips of 'train')")
+            if "test" in s:
+                raise ck.error(f"{where}.test", "is given with 'folds': the folds rotate the test clips over the "
+                                                "clips of 'train'; leave 'test' out")
         for part in ("train", "test"):
+            if part == "test" and folds is not None:
+                continue
             if part not in s:
                 raise ck.error(f"{where}.{part}", "is missing: a list of clip names or a rule {role, speed_pct, "
                                                   "load_kg}")
@@ -411,12 +427,18 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
             sel = select(clips, parts[part])
             if not sel:
                 raise ck.error(f"{where}.{part}", f"selects no clip ({describe_part(parts[part])})")
-        both = set(select(clips, parts["train"])) & set(select(clips, parts["test"]))
-        if both:
-            raise ck.error(where, f"has clip(s) {sorted(both)} in both train and test")
+        if folds is not None:
+            pool = select(clips, parts["train"])
+            if folds > len(pool):
+                raise ck.error(f"{where}.folds", f"= {folds}: more folds than the {len(pool)} clips of 'train'")
+        else:
+            both = set(select(clips, parts["train"])) & set(select(clips, parts["test"]))
+            if both:
+                raise ck.error(where, f"has clip(s) {sorted(both)} in both train and test")
         title = ck.string(s, "title", f"{where}.", default=str(sname)) or str(sname)
-        splits[str(sname)] = SplitSpec(str(sname), title, parts["train"], parts["test"],
-                                       ck.string(s, "validation", f"{where}.", choices=VAL_MODES))
+        regime = ck.string(s, "regime", f"{where}.", default="", choices=REGIMES) or ""
+        splits[str(sname)] = SplitSpec(str(sname), title, parts["train"], parts.get("test"),
+                                       ck.string(s, "validation", f"{where}.", choices=VAL_MODES), folds, regime)
     return Manifest(file=file, root=root, name=name, label=label, description=str(raw.get("description", "")),
                     simulated=simulated, rate_hz=rate, urdf=urdf, robot_name=ck.string(rob, "name", "robot."),
                     drive_gains=gains, lock_joints=locks, base_link=ck.string(rob, "base_link", "robot."),
@@ -514,11 +536,40 @@ class FolderDataset(Dataset):
         return self._robot
 
     def split_names(self, cfg: dict) -> list[str]:
-        return list(self.manifest.splits)
+        """The manifest's splits, a folded one as its folds ``<name>~fold1..k``."""
+        from benchmark.data.splits import fold_name
+
+        out = []
+        for name, sp in self.manifest.splits.items():
+            out += [fold_name(name, i) for i in range(1, sp.folds + 1)] if sp.folds else [name]
+        return out
 
     def split_title(self, name: str) -> tuple[str, str]:
-        sp = self.manifest.splits.get(name)
-        return "", sp.title if sp else name
+        from benchmark.data.splits import parse_fold
+
+        base, fold = parse_fold(name)
+        sp = self.manifest.splits.get(name) or self.manifest.splits.get(base)
+        if sp is None:
+            return "", name
+        return "", sp.title + (f", fold {fold} of {sp.folds}" if fold is not None and name not in
+                               self.manifest.splits else "")
+
+    def split_clips(self, name: str) -> tuple[SplitSpec, list[str], list[str]]:
+        """``(spec, training clip names, test clip names)`` of split ``name`` (a fold ``<base>~fold<i>`` of a
+        folded split: its fold of the pool tests, the rest of the pool trains, whole clips)."""
+        from benchmark.data.splits import parse_fold, run_folds
+
+        m = self.manifest
+        if name in m.splits and not m.splits[name].folds:
+            sp = m.splits[name]
+            return sp, select(m.clips, sp.train), select(m.clips, sp.test)
+        base, fold = parse_fold(name)
+        sp = m.splits.get(base)
+        if sp is None or not sp.folds or fold is None or not 1 <= fold <= sp.folds:
+            raise ManifestError(f"{m.file}: no split {name!r}; splits: {', '.join(self.split_names({}))}")
+        pool = select(m.clips, sp.train)
+        test = run_folds(pool, sp.folds)[fold - 1]
+        return sp, [n for n in pool if n not in test], list(test)
 
     def rate_hz(self, cfg: dict) -> float:
         """The run's rate [Hz]: the manifest's ``resample_hz`` where given, else its ``rate_hz``."""
@@ -590,17 +641,16 @@ class FolderDataset(Dataset):
     def _identification_clips(self, cfg: dict, clips: dict) -> tuple[list, list, list[str]]:
         """``(identification clips, validation clips, notes)`` of the identification stage: the roles, else the
         default split's training / test clips (the notes say so)."""
-        m = self.manifest
         ident = [c for c in clips.values() if c.meta.role == "identification"]
         valid = [c for c in clips.values() if c.meta.role == "validation"]
         default = self.default_split(cfg)
         notes = []
         if not ident:
-            ident = [clips[n] for n in select(m.clips, m.splits[default].train)]
+            ident = [clips[n] for n in self.split_clips(default)[1]]
             notes.append(f"no identification clips in the manifest: identified on the training clips of split "
                          f"{default!r}")
         if not valid:
-            valid = [clips[n] for n in select(m.clips, m.splits[default].test)]
+            valid = [clips[n] for n in self.split_clips(default)[2]]
             notes.append(f"no validation clips in the manifest: validated on the test clips of split {default!r}")
         return ident, valid, notes
 
@@ -642,16 +692,15 @@ class FolderDataset(Dataset):
     def build_splits(self, cfg: dict, log=print) -> dict:
         """``{name: Split}`` of raw clips (clips with qdd columns already prepared), 80/20 train/validation."""
         from benchmark.data.schema import BadInputError
-        from benchmark.data.splits import Split, train_validation
+        from benchmark.data.splits import Split, parse_fold, train_validation
         from benchmark.stages.windows import max_window
 
         m = self.manifest
         clips = self.clips(log)
         need = max_window(cfg) + 2
         out = {}
-        for name, sp in m.splits.items():
-            train_names = select(m.clips, sp.train)
-            test_names = select(m.clips, sp.test)
+        for name in self.split_names(cfg):
+            sp, train_names, test_names = self.split_clips(name)
             by = sp.validation or m.val_by or cfg["split_options"]["val_by"]
             picked = [clips[n] for n in train_names]
             if by == "clip":
@@ -664,11 +713,13 @@ class FolderDataset(Dataset):
                 if len(c) < need:
                     raise BadInputError(f"{c.meta.source}: clip {c.meta.name!r} of split {name!r} has {len(c)} "
                                         f"samples, fewer than the {need} the run needs (longest window + 2)")
-            rule = f"train {describe_part(sp.train)} -> test {describe_part(sp.test)}"
+            fold = parse_fold(name)[1] if sp.folds else None
+            rule = (f"train {describe_part(sp.train)} -> test {describe_part(sp.test)}" if not sp.folds else
+                    f"{describe_part(sp.train)}, fold {fold} of {sp.folds}: test clips {', '.join(test_names)}")
             out[name] = Split(name=name, train=[self._prepared_if_given(c) for c in train],
                               val=[self._prepared_if_given(c) for c in val],
                               test=[self._prepared_if_given(c) for c in test], val_mode=by, rule=rule,
-                              picked_train=list(train_names))
+                              picked_train=list(train_names), regime=sp.regime, fold=fold, n_folds=sp.folds)
         return out
 
     def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:
@@ -718,7 +769,8 @@ class FolderDataset(Dataset):
             if sel:
                 lines.append(describe_clips(sel, f"role {role}"))
         for name, sp in m.splits.items():
-            lines.append(f"split {name} ({sp.title}): train {describe_part(sp.train)}; test {describe_part(sp.test)}")
+            lines.append(f"split {name} ({sp.title}): train {describe_part(sp.train)}; test "
+                         + (describe_part(sp.test) if not sp.folds else f"{sp.folds} rotating folds of those clips"))
         return "\n".join(lines)
 
     # --- identification ------------------------------------------------------------------------------------------
