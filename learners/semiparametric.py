@@ -87,8 +87,8 @@ class ResidualPredictor(Predictor):
 
     def __init__(self, *, mean: str = "physics", residual: str = "gp", features: str = "state",
                  method: str = "lmi", friction: str = "cubic", robot=None, identify_kwargs: dict | None = None,
-                 max_samples: int | None = None, n_inducing: int = 128, hyper_samples: int = 2000,
-                 iterations: int = 100, n_features: int = 1000, max_fit_samples: int | None = 60000,
+                 max_samples: int | None = None, n_inducing: int = 96, hyper_samples: int = 1500,
+                 iterations: int = 60, n_features: int = 500, max_fit_samples: int | None = 60000,
                  shrink: bool = True, calibrate_std: bool = True, seed: int = 0) -> None:
         self.mean = mean
         self.residual = residual
@@ -115,7 +115,7 @@ class ResidualPredictor(Predictor):
     def _learner(self):
         if self.residual == "gp":
             return SparseGP(n_inducing=self.n_inducing, hyper_samples=self.hyper_samples,
-                            iterations=self.iterations, max_samples=None, seed=self.seed)
+                            iterations=self.iterations, lr=0.08, max_samples=None, seed=self.seed)
         return RandomFeatures(n_features=self.n_features, seed=self.seed)
 
     def mean_prediction(self, ws: WindowSet) -> np.ndarray:
