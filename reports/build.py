@@ -1,29 +1,31 @@
-"""Build ``benchmark.pdf`` from a finished run's ``results.json`` (and the tables beside it).
+"""Build ``benchmark.pdf``, ``appendix.pdf`` and ``report.html`` from a finished run's ``results.json`` (and the
+tables beside it), without recomputing anything: ``python -m reports.build OUT_DIR``.
 
-``python -m reports.build [OUT_DIR]`` rebuilds the report without rerunning anything. The PDF is written with
-matplotlib's PdfPages (no LaTeX needed). Pages, in order:
+``benchmark.pdf`` (A4 landscape, a page budget: quick <= 20 pages, paper <= 40):
 
-1. the headline: SIMULATED or MEASURED data, the sum over joints of the MAE per split and task (best converged
-   predictor marked, not-converged and failed rows flagged), the convergence flags and the written verdict
-   (``results["summary"]``);
-2. the run (``templates/title.txt``), the twin's data summary, the tables, the failed units (when any), one
-   learning-curve page per (split, task) with network units, identification, excitation, sweeps, comparisons and
-   traces.
+1. the headline: one panel per split and task with every predictor's Σ MAE and its spread, grouped by family
+   (:mod:`reports.headline`), then the compact table (family, then name; headed by the split titles), the verdict
+   (one line per split and task) and the convergence flags;
+2. Tables III-V as the paper prints them (per joint MAE and % of the maximum operating torque, the paper's models,
+   persistence, ARX, the best classical model, the best hybrid, the paper's published row), one page per split;
+3. moving / resting, failed units, the run, the data, identification, excitation, the sweeps, a detection summary.
 
-Text pages are laid out by :class:`PageFlow`: every line is wrapped to the page width for its font size (monospace
-text by its exact character width, proportional text by measuring it), tables too wide for the page take a smaller
-font or are split into column parts (the first column repeated), and long pages continue onto the next page, so no
-text runs off a page. :func:`text_overflow` checks that for any figure.
+``appendix.pdf``: the wide every-metric tables, the written comparison, learning curves, per-joint comparisons,
+traces and the detection figures. ``report.html``: one self-contained page (:mod:`reports.html`).
+
+Tables are typeset by :mod:`reports.typeset` in a proportional font; text pages are laid out by :class:`PageFlow`
+(every line wrapped to the page width for its font size, long pages continue onto the next page), so no text runs
+off a page; :func:`text_overflow` checks that for any figure. No text is set below 7 pt.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import tempfile
 import textwrap
+import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -42,13 +44,27 @@ from matplotlib.text import Text  # noqa: E402
 from matplotlib.transforms import Bbox  # noqa: E402
 
 from benchmark import tables as tables_mod  # noqa: E402
-from reports import figures  # noqa: E402
+from reports import figures, typeset  # noqa: E402
+from reports import headline as hl  # noqa: E402
 from reports.figures import char_em, chars_per_line, wrap_text  # noqa: E402
+from reports.results import (  # noqa: E402, F401 - re-exported: the report's readers of a run
+    MEASURED_LABEL,
+    PAPER_LABEL,
+    SIMULATED_LABEL,
+    data_label,
+    default_noise,
+    is_simulated,
+    main_aggregate,
+    main_records,
+    ordered,
+    split_label,
+    split_number_title,
+    split_order,
+    task_label,
+)
 
 TEMPLATE = Path(__file__).resolve().parent / "templates" / "title.txt"
 A4_LANDSCAPE = (11.69, 8.27)
-SIMULATED_LABEL = "SIMULATED data (CURA6 twin)"
-MEASURED_LABEL = "MEASURED data"
 
 PT_PER_INCH = 72.0
 MARGIN_X = 32.0  # pt, left and right
@@ -56,8 +72,11 @@ MARGIN_TOP = 30.0
 MARGIN_BOTTOM = 30.0  # the footer sits below it
 LEADING = 1.3  # line height / font size
 COL_SEP = 2  # characters between table columns
-TABLE_SIZES = (7.5, 7.0, 6.5, 6.0, 5.5)  # font sizes a table may take before it is split into column parts
+TABLE_SIZES = (7.5, 7.0)  # font sizes a monospace table may take before it is split into column parts
 MAX_CELL = 30  # characters: a wider cell is wrapped within its column (the flexible column excepted)
+MIN_FONT = typeset.MIN_FONT
+#: Documents of a build, in the order they are written.
+DOCUMENTS = ("benchmark.pdf", "appendix.pdf")
 
 _STYLE_OK = {}
 _STYLE_BEST = {"weight": "bold"}
@@ -132,7 +151,7 @@ class Grid:
     flex: int | None = None
     sizes: Sequence[float] = TABLE_SIZES
     max_cell: int = MAX_CELL
-    split_size: float = 6.5  #: font size of a table split into column parts
+    split_size: float = 7.0  #: font size of a table split into column parts
 
 
 def _pack(cols: list[int], widths: list[int], budget: int) -> list[list[int]]:
@@ -349,147 +368,10 @@ class PageFlow:
 
 
 # --- content helpers --------------------------------------------------------------------------------------------
-def is_simulated(res: dict) -> bool:
-    """Whether the run's data come from a simulator (a run that does not say counts as simulated)."""
-    return bool(res.get("run", {}).get("simulated", res.get("dataset", {}).get("simulated", True)))
-
-
-def data_label(res: dict) -> str:
-    """The run's own label when it names the origin ("SIMULATED data (CURA6 twin)", "MEASURED data (UR10e)"),
-    else "SIMULATED data (CURA6 twin)" or "MEASURED data (<dataset>)"."""
-    run = res.get("run", {})
-    simulated = is_simulated(res)
-    label = str(run.get("label") or res.get("dataset", {}).get("label") or "")
-    if label.startswith(SIMULATED_LABEL.split(" (")[0] if simulated else MEASURED_LABEL):
-        return label
-    if simulated:
-        return SIMULATED_LABEL
-    return f"{MEASURED_LABEL} ({run.get('dataset', 'unknown dataset')})"
-
-
-def _default_noise(res: dict) -> float | None:
-    twin = res.get("run", {}).get("config", {}).get("twin", {})
-    return float(twin["noise_scale"]) if "noise_scale" in twin else None
-
-
-def main_records(res: dict) -> list[dict]:
-    """The records of the main tables: the main group, or any unit at the run's window and noise scale."""
-    run = res.get("run", {})
-    window, noise = run.get("window"), _default_noise(res)
-    return [r for r in res.get("records", []) if r.get("group") == "main" or (
-        window is not None and r.get("window") == window and (noise is None or r.get("noise_scale") == noise))]
-
-
-def _ordered(values: Sequence[str], order: Sequence[str]) -> list[str]:
-    seen = list(dict.fromkeys(values))
-    return [v for v in order if v in seen] + [v for v in seen if v not in order]
-
-
-def split_label(split: str) -> str:
-    """``III: Low-speed, multi-load`` for the paper's splits, else the split's name."""
-    if split in tables_mod.SPLIT_TABLES:
-        num, title = tables_mod.SPLIT_TABLES[split]
-        return f"{num}: {title}"
-    return split
-
-
-def task_label(task: str) -> str:
-    """The display name of a task (``forecast (planned q, qd, qdd at t+1)``, ``inverse dynamics``, ...)."""
-    return tables_mod.TASK_LABELS.get(task, task.replace("_", " "))
-
-
-def _default_filters(res: dict, agg: pd.DataFrame) -> dict[str, str | None]:
-    run_filters = res.get("run", {}).get("filters") or {}
-    out: dict[str, str | None] = {}
-    for task in (agg["task"].unique() if len(agg) else []):
-        out[task] = run_filters.get(task) or tables_mod.default_filter_of(agg[agg["task"] == task]["filter"])
-    return out
-
-
-def headline_grid(res: dict, agg: pd.DataFrame) -> tuple[Grid, list[str]]:
-    """The compact headline table: Σ MAE (mean ± std over seeds) per predictor (rows) and split x task (columns).
-
-    The best converged predictor of each column is bold and starred; not-converged cells carry "†", failed ones read
-    FAILED. Returns the grid and the lines that explain it.
-    """
-    columns = [(s, t) for s in _ordered(list(agg["split"]), list(tables_mod.SPLIT_TABLES))
-               for t in _ordered(list(agg["task"]), list(tables_mod.TASK_LABELS))
-               if ((agg["split"] == s) & (agg["task"] == t)).any()]
-    filters = _default_filters(res, agg)
-    cells: dict[str, dict[int, tuple[str, dict]]] = defaultdict(dict)
-    order: dict[str, list[float]] = defaultdict(list)
-    best_of: dict[int, str] = {}
-    for k, (split, task) in enumerate(columns):
-        sel = agg[(agg["split"] == split) & (agg["task"] == task)]
-        best = tables_mod.best_row(sel, split, task, filter=filters.get(task))
-        ranked = sel[sel["status"] == "ok"] if "status" in sel else sel
-        ranked = ranked.sort_values("sum_mae") if "sum_mae" in ranked else ranked.iloc[0:0]
-        for _, r in sel.iterrows():
-            status = tables_mod.row_status(r)
-            name = r["predictor"] + tables_mod.filter_label(str(r["filter"]), filters.get(task))
-            if status == "failed":
-                cells[name][k] = (tables_mod.FAILED_TEXT, _STYLE_FAILED)
-                order[name].append(math.inf)
-                continue
-            std = r.get("sum_mae_std", 0.0)
-            text = f"{r['sum_mae']:.2f}" + (f" ±{std:.2f}" if isinstance(std, float) and std > 0 else "")
-            style = _STYLE_OK
-            if status == "not_converged":
-                text += tables_mod.NOT_CONVERGED_MARK
-                style = _STYLE_NOT_CONVERGED
-            elif best is not None and r.name == best.name:
-                text += " *"
-                style = _STYLE_BEST
-                best_of[k] = name
-            cells[name][k] = (text, style)
-            pos = list(ranked.index).index(r.name) if r.name in ranked.index else len(ranked)
-            order[name].append(pos / max(len(ranked), 1))
-    names = sorted(cells, key=lambda n: (sum(order[n]) / max(len(order[n]), 1), n))
-    header = ["predictor"] + [f"{split_label(s)}\n{task_label(t)}" for s, t in columns]
-    rows, cell_styles = [], {}
-    for i, name in enumerate(names):
-        rows.append([name] + [cells[name].get(k, ("", {}))[0] for k in range(len(columns))])
-        for k in range(len(columns)):
-            if k in cells[name]:
-                cell_styles[(i, k + 1)] = cells[name][k][1]
-        if name in best_of.values():
-            cell_styles[(i, 0)] = _STYLE_BEST
-    row_styles = [{} for _ in rows]
-    noise = _default_noise(res)
-    floors = res.get("noise_floor") or {}
-    if noise is not None and floors:
-        vals = [floors.get(f"{s}@{noise:g}", {}).get("sum_mae") for s, _ in columns]
-        if any(v is not None for v in vals):
-            rows.append(["noise floor (measured vs noise-free τ)"]
-                        + [f"{v:.2f}" if v is not None else "" for v in vals])
-            row_styles.append(_STYLE_REFERENCE)
-    n = int(agg["n_joints"].max()) if "n_joints" in agg and agg["n_joints"].notna().any() else None
-    if is_simulated(res):
-        paper = [tables_mod.PAPER_TABLES.get(s) if t == "forecast" else None for s, t in columns]
-        if any(p is not None and len(p["mae"]) == n for p in paper):
-            rows.append(["CNN-TCN, paper (REAL CURA6, other samples)"]
-                        + [f"{sum(p['mae']):.2f}" if p is not None and len(p["mae"]) == n else "" for p in paper])
-            row_styles.append(_STYLE_REFERENCE)
-    run = res.get("run", {})
-    window = run.get("window")
-    explain = ["Σ MAE [Nm] = sum over joints of the per-joint MAE, mean ± std over seeds"
-               + (f", window {window}" if window is not None else "")
-               + (f", noise x{noise:g}" if noise is not None else "") + ". "
-               "* and bold: the best converged predictor of the column (with the task's default filter). "
-               f"{tables_mod.NOT_CONVERGED_MARK}: not converged (never ranked). FAILED: no result (see Failed units)."]
-    labelled = sorted({lab for name in names for lab in tables_mod.FILTER_LABELS.values() if f"[{lab}]" in name})
-    if labelled:
-        defaults = ", ".join(f"{task_label(t)}: {tables_mod.FILTER_LABELS.get(f, f)}" for t, f in filters.items() if f)
-        explain.append(", ".join(f"[{lab}]" for lab in labelled) + " rows use another acceleration filter than the "
-                       f"task's default ({defaults}) and are not ranked against it; zero-phase is the paper's "
-                       "look-ahead preprocessing.")
-    return Grid(header=header, rows=rows, row_styles=row_styles, cell_styles=cell_styles, repeat=1,
-                sizes=(8.0, 7.5, 7.0, 6.5, 6.0), max_cell=16), explain
-
-
-def _unit_name(r: dict) -> str:
-    return (f"{r.get('predictor')} ({split_label(r.get('split', '?')).split(':')[0]}, {task_label(r.get('task', '?'))},"
-            f" seed {r.get('seed')}" + (f", window {r['window']}" if r.get("group", "main") != "main" else "") + ")")
+def _unit_name(r: dict, res: dict | None = None) -> str:
+    return (f"{r.get('predictor')} ({split_label(r.get('split', '?'), res).split(':')[0]}, "
+            f"{task_label(r.get('task', '?'))}, seed {r.get('seed')}"
+            + (f", window {r['window']}" if r.get("group", "main") != "main" else "") + ")")
 
 
 def convergence_flags(res: dict, limit: int = 10) -> list[str]:
@@ -501,15 +383,16 @@ def convergence_flags(res: dict, limit: int = 10) -> list[str]:
     out = []
     if nets or nc:
         if nc:
-            names = [f"{_unit_name(r)}: stop {(r.get('training') or {}).get('stop_reason', '?')}" for r in nc[:limit]]
+            names = [f"{_unit_name(r, res)}: stop {(r.get('training') or {}).get('stop_reason', '?')}"
+                     for r in nc[:limit]]
             more = f"; and {len(nc) - limit} more" if len(nc) > limit else ""
             out.append(f"Convergence: {len(nc)} of {len(nets)} network units did not converge "
-                       f"({tables_mod.NOT_CONVERGED_MARK}, never ranked; see the learning curves): "
+                       f"({tables_mod.NOT_CONVERGED_MARK}, never ranked; learning curves in appendix.pdf): "
                        + "; ".join(names) + more + ".")
         else:
             out.append(f"Convergence: all {len(nets)} network units converged (early stopping on validation).")
     if failed:
-        names = [_unit_name(r) for r in failed[:limit]]
+        names = [_unit_name(r, res) for r in failed[:limit]]
         more = f"; and {len(failed) - limit} more" if len(failed) > limit else ""
         out.append(f"FAILED: {len(failed)} of {len(recs)} units have no result (reasons on the Failed units page): "
                    + "; ".join(names) + more + ".")
@@ -518,38 +401,96 @@ def convergence_flags(res: dict, limit: int = 10) -> list[str]:
     return out
 
 
-def _headline(res: dict, label: str) -> list[plt.Figure]:
-    flow = PageFlow("torquebench report — headline", footer=label)
-    flow.new_page()
-    flow.text(label + (" — every number in this report comes from the simulator, not from a real robot."
-                       if is_simulated(res) else " — numbers measured on the real robot."),
-              12, "sans-serif", weight="bold", color="firebrick")
+def headline(res: dict) -> hl.Headline:
+    """The run's :class:`reports.headline.Headline` (main records, default window and noise)."""
+    return hl.build_headline(res, main_aggregate(res))
+
+
+def headline_title(res: dict, label: str) -> tuple[str, str]:
+    """The headline figure's title and subtitle."""
+    origin = ("every number comes from the simulator, not from a real robot" if is_simulated(res)
+              else "numbers measured on the real robot")
     run = res.get("run", {})
-    flow.text(f"profile {run.get('profile', '?')}, dataset {run.get('dataset', '?')}, seeds {run.get('seeds', '?')}, "
-              f"window {run.get('window', '?')}; reference: \"A Collaborative Robot Torque Prediction Method Based on "
-              "CNN-TCN Model\" (CURA6, Tables III-V).", 8.5, color="0.25")
-    flow.space(4)
-    agg = tables_mod.aggregate(main_records(res))
-    if len(agg):
-        flow.heading("Sum over joints of the MAE per split and task")
-        grid, explain = headline_grid(res, agg)
-        flow.table(grid)
-        for line in explain:
-            flow.text(line, 7.5, color="0.2")
+    sub = (f"profile {run.get('profile', '?')}, dataset {run.get('dataset', '?')}, seeds {run.get('seeds', '?')}, "
+           f"window {run.get('window', '?')}; reference: \"A Collaborative Robot Torque Prediction Method Based on "
+           "CNN-TCN Model\" (CURA6, Tables III-V). Table and verdict: next page.")
+    return f"Σ MAE per split and task — {label}: {origin}", sub
+
+
+def headline_figure(res: dict, label: str, h: hl.Headline | None = None) -> plt.Figure:
+    """Page 1: the headline figure."""
+    h = h or headline(res)
+    title, sub = headline_title(res, label)
+    return figures.headline_figure(h, title, label, subtitle=sub)
+
+
+def verdict_size(lines: Sequence[str], width: float) -> float:
+    """The largest font (8 .. 7 pt) at which every verdict line fits one line of ``width`` points."""
+    for size in (8.0, 7.5, 7.0):
+        if all(len(wrap_text(ln, width, size, "sans-serif")) == 1 for ln in lines):
+            return size
+    return MIN_FONT
+
+
+def _headline_pages(res: dict, label: str) -> list[plt.Figure]:
+    h = headline(res)
+    pages = [headline_figure(res, label, h)]
+    flow = PageFlow(f"Headline: the table and the verdict — {label}", footer=label)
+    flow.new_page()
+    if h.columns:
+        flow.heading("Σ MAE per split and task (rows: family, then name)", 10)
+        typeset.draw(flow, hl.headline_table(h))
+        flow.space(4)
+        flow.heading("Verdict: the winner's Σ MAE ± spread and its margins against persistence, ARX and the best "
+                     "classical model [Nm]; tie = within the spreads", 10)
+        lines = hl.verdicts(h)
+        size = verdict_size(lines, flow.width)
+        if any(len(wrap_text(ln, flow.width, size, "sans-serif")) > 1 for ln in lines):
+            lines = hl.verdicts(h, short=True)
+        for line in lines:
+            flow.text(line, size)
     else:
         flow.text("(no scored units)", 9)
     flow.space(4)
     for line in convergence_flags(res):
-        flow.text(line, 8.5, weight="bold" if line.startswith("FAILED") else "normal",
+        flow.text(line, 7.5, weight="bold" if line.startswith("FAILED") else "normal",
                   color="firebrick" if line.startswith("FAILED") else "black")
-    flow.space(6)
-    flow.heading("Verdict (written automatically from the numbers)")
-    summary = res.get("summary") or []
-    for para in (summary if isinstance(summary, list) else [str(summary)]):
-        flow.text(str(para), 9)
-        flow.space(3)
-    if not summary:
-        flow.text("(no summary)", 9)
+    return pages + flow.pages
+
+
+def _paper_form_pages(res: dict, label: str) -> list[plt.Figure]:
+    from reports import paper_tables
+
+    agg = main_aggregate(res)
+    if agg.empty:
+        return []
+    task = "forecast" if (agg["task"] == "forecast").any() else str(agg["task"].iloc[0])
+    pages = []
+    for split in ordered(list(agg["split"]), split_order(res)):
+        table = paper_tables.paper_form(res, agg, split, task)
+        if table is None:
+            continue
+        num, title = split_number_title(res, split)
+        head = (f"Table {num}: {title.upper()} VERIFICATION" if num else f"Per-joint errors: {title}")
+        flow = PageFlow(f"{head} — {task_label(task)} — {label}", footer=label)
+        flow.new_page()
+        typeset.draw(flow, table, sizes=(9.0, 8.5, 8.0, 7.5, 7.0))
+        pages += flow.pages
+    return pages
+
+
+def _motion_pages(res: dict, label: str) -> list[plt.Figure]:
+    from reports import paper_tables
+
+    flow = PageFlow(f"Moving and resting samples: Σ MAE [Nm] — {label}", footer=label)
+    agg = main_aggregate(res)
+    for task in ordered(list(agg["task"]) if len(agg) else [], list(tables_mod.TASK_LABELS)):
+        table = paper_tables.motion_table(res, task)
+        if table is None:
+            continue
+        flow.heading(task_label(task), 9.5)
+        typeset.draw(flow, table)
+        flow.space(6)
     return flow.pages
 
 
@@ -572,12 +513,13 @@ def _run_page(res: dict, label: str) -> list[plt.Figure]:
         filters=run.get("filters", "?"), started=run.get("started", "?"), wall_time=wall_txt,
         machine=run.get("machine", "?"), versions=run.get("versions", "?"), stage_times=stage_times or "  -")
     flow = PageFlow("The run", footer=label)
-    flow.preformatted(text, 8)
+    flow.preformatted(text, 7.5)
     return flow.pages
 
 
 def table_grid(df: pd.DataFrame) -> Grid:
-    """A display table (strings, from :func:`benchmark.tables.paper_table` or its CSV) as a :class:`Grid`."""
+    """A display table (strings, from :func:`benchmark.tables.paper_table` or its CSV) as a monospace
+    :class:`Grid` (the typeset form is :func:`reports.paper_tables.wide_table`)."""
     cols = list(df.columns)
     rows = [[str(v) for v in r] for r in df.itertuples(index=False)]
     row_styles = []
@@ -590,7 +532,9 @@ def table_grid(df: pd.DataFrame) -> Grid:
                 flex=cols.index("note") if "note" in cols else None)
 
 
-def _table_pages(res: dict, out_dir: Path, label: str) -> list[plt.Figure]:
+def _wide_table_pages(res: dict, out_dir: Path, label: str) -> list[plt.Figure]:
+    from reports import paper_tables
+
     pages: list[plt.Figure] = []
     filters = res.get("run", {}).get("filters") or {}
     for tab in res.get("tables", []):
@@ -601,11 +545,10 @@ def _table_pages(res: dict, out_dir: Path, label: str) -> list[plt.Figure]:
             flow.text(f"(table file {tab['csv']} not found)", 9, color="firebrick")
             pages += flow.pages
             continue
-        df = pd.read_csv(path, dtype=str, keep_default_na=False)
-        flow.table(table_grid(df))
+        table, df = paper_tables.wide_table(path)
+        typeset.draw(flow, table)
         flow.space(4)
-        notes = tables_mod.table_notes(df, filters.get(tab.get("task", "")))
-        for note in notes:
+        for note in tables_mod.table_notes(df, filters.get(tab.get("task", ""))):
             flow.text(note, 7.5, color="0.2")
         pages += flow.pages
     return pages
@@ -617,7 +560,7 @@ def failed_grid(records: list[dict]) -> Grid:
     rows = [[str(r.get("split", "")), task_label(str(r.get("task", ""))), str(r.get("predictor", "")),
              str(r.get("seed", "")), str(r.get("window", "")), f"x{r.get('noise_scale', float('nan')):g}",
              str(r.get("filter", "")), str(r.get("failure") or "no metrics recorded")] for r in records]
-    return Grid(header=header, rows=rows, repeat=3, flex=7, sizes=(8.0, 7.0, 6.0), max_cell=24)
+    return Grid(header=header, rows=rows, repeat=3, flex=7, sizes=(8.0, 7.0), max_cell=24)
 
 
 def _failed_pages(res: dict, label: str) -> list[plt.Figure]:
@@ -630,14 +573,28 @@ def _failed_pages(res: dict, label: str) -> list[plt.Figure]:
     return flow.pages
 
 
+def _detection_pages(res: dict, label: str) -> list[plt.Figure]:
+    from reports import paper_tables
+
+    table = paper_tables.detection_table(res)
+    if table is None:
+        return []
+    flow = PageFlow(f"Collision detection: contacts detected [%] — {(res.get('detection') or {}).get('label', label)}",
+                    footer=label)
+    flow.new_page()
+    typeset.draw(flow, table)
+    return flow.pages
+
+
 def learning_curve_groups(res: dict, split: str, task: str) -> dict[str, list[dict]]:
     """Network units of a (split, task), grouped into panels: predictor, with filter/window/noise when not default."""
     run = res.get("run", {})
-    window, noise = run.get("window"), _default_noise(res)
+    window, noise = run.get("window"), default_noise(res)
     default_filter = (run.get("filters") or {}).get(task)
     groups: dict[str, list[dict]] = defaultdict(list)
     units = [r for r in res.get("records", []) if r.get("training") and r.get("split") == split
              and r.get("task") == task]
+
     def order(r: dict) -> tuple:  # each predictor's main units first, then its filter, window and noise variants
         return (r.get("predictor", ""), r.get("filter") != default_filter, r.get("window") != window,
                 r.get("noise_scale") != noise, r.get("window", 0), r.get("noise_scale", 0.0), str(r.get("seed")))
@@ -652,36 +609,48 @@ def learning_curve_groups(res: dict, split: str, task: str) -> dict[str, list[di
     return dict(groups)
 
 
-def _learning_curve_pages(res: dict, simulated: bool) -> Iterator[plt.Figure]:
+def _learning_curve_pages(res: dict, simulated: bool | str) -> Iterator[plt.Figure]:
     recs = [r for r in res.get("records", []) if r.get("training")]
-    for split in _ordered([r.get("split", "") for r in recs], list(tables_mod.SPLIT_TABLES)):
+    for split in ordered([r.get("split", "") for r in recs], split_order(res)):
         tasks = [r.get("task", "") for r in recs if r.get("split") == split]
-        for task in _ordered(tasks, list(tables_mod.TASK_LABELS)):
+        for task in ordered(tasks, list(tables_mod.TASK_LABELS)):
             groups = learning_curve_groups(res, split, task)
             if groups:
-                yield from figures.learning_curves(groups, f"Learning curves: {split_label(split)}, "
+                yield from figures.learning_curves(groups, f"Learning curves: {split_label(split, res)}, "
                                                    f"{task_label(task)}", simulated)
 
 
 def _text_pages(title: str, text: str, label: str, size: float) -> list[plt.Figure]:
     flow = PageFlow(title, footer=label)
-    flow.preformatted(text, size)
+    flow.preformatted(text, max(size, MIN_FONT))
+    return flow.pages
+
+
+def _summary_pages(res: dict, label: str) -> list[plt.Figure]:
+    summary = res.get("summary") or []
+    if not summary:
+        return []
+    flow = PageFlow("The written comparison (generated from the numbers)", footer=label)
+    flow.new_page()
+    for para in (summary if isinstance(summary, list) else [str(summary)]):
+        flow.text(str(para), 8.5)
+        flow.space(3)
     return flow.pages
 
 
 def iter_pages(out_dir: Path, res: dict) -> Iterator[plt.Figure]:
-    """Every page of the report, in order, as matplotlib figures (the caller saves and closes them)."""
+    """Every page of ``benchmark.pdf``, in order, as matplotlib figures (the caller saves and closes them)."""
     simulated = data_label(res) if is_simulated(res) else False  # figures stamp the run's own label
     label = data_label(res)
-    yield from _headline(res, label)
+    yield from _headline_pages(res, label)
+    yield from _paper_form_pages(res, label)
+    yield from _motion_pages(res, label)
+    yield from _failed_pages(res, label)
     yield from _run_page(res, label)
     if "twin_summary" in res:
-        yield from _text_pages(f"Data: {label}", res["twin_summary"], label, 6.5)
+        yield from _text_pages(f"Data: {label}", res["twin_summary"], label, 7.0)
     if "dataset_summary" in res:
-        yield from _text_pages(f"Data: {label}", res["dataset_summary"], label, 6.5)
-    yield from _table_pages(res, out_dir, label)
-    yield from _failed_pages(res, label)
-    yield from _learning_curve_pages(res, simulated)
+        yield from _text_pages(f"Data: {label}", res["dataset_summary"], label, 7.0)
     if "identification" in res:
         ident = res["identification"]
         yield from _text_pages(ident.get("title", "Identification"), ident.get("text", ""), label, 7.0)
@@ -693,8 +662,19 @@ def iter_pages(out_dir: Path, res: dict) -> Iterator[plt.Figure]:
     for sw in res.get("sweeps", []):
         fn = figures.window_sweep if sw["kind"] == "window_sweep" else figures.noise_sweep
         yield fn(recs, sw, simulated)
+    yield from _detection_pages(res, label)
+
+
+def iter_appendix_pages(out_dir: Path, res: dict) -> Iterator[plt.Figure]:
+    """Every page of ``appendix.pdf``: the wide tables, the written comparison, learning curves, per-joint
+    comparisons, traces, the detection figures."""
+    simulated = data_label(res) if is_simulated(res) else False
+    label = data_label(res)
+    yield from _wide_table_pages(res, out_dir, label)
+    yield from _summary_pages(res, label)
+    yield from _learning_curve_pages(res, simulated)
     if res.get("comparisons"):
-        agg_rows = tables_mod.aggregate(main_records(res)).to_dict(orient="records")
+        agg_rows = main_aggregate(res).to_dict(orient="records")
         for cmp_ in res["comparisons"]:
             yield figures.mae_comparison(agg_rows, cmp_["split"], cmp_["task"], cmp_["predictors"], simulated)
     for tr in res.get("traces", []):
@@ -705,41 +685,102 @@ def iter_pages(out_dir: Path, res: dict) -> Iterator[plt.Figure]:
         yield from detection_figures.iter_figures(res)
 
 
-def build(out_dir: Path, check_layout: bool = False,
-          on_page: Callable[[int, plt.Figure], None] | None = None) -> Path:
-    """Write ``out_dir/benchmark.pdf`` from ``out_dir/results.json``; return its path.
-
-    ``check_layout``: raise ``ValueError`` naming the page and text when any text runs off its page (slower: every
-    page is drawn once more). ``on_page(number, figure)`` is called for every page before it is written.
-    """
-    out_dir = Path(out_dir)
-    res = json.loads((out_dir / "results.json").read_text())
-    pdf_path = out_dir / "benchmark.pdf"
-    fd, tmp_name = tempfile.mkstemp(dir=out_dir, prefix=".benchmark.pdf.", suffix=".tmp")  # unique per writer
+def _write_pdf(path: Path, pages: Iterator[plt.Figure], name: str, check_layout: bool,
+               on_page: Callable[[str, int, plt.Figure], None] | None) -> tuple[Path, list[str], int]:
+    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")  # unique per writer
     os.close(fd)
     tmp = Path(tmp_name)
     problems: list[str] = []
+    n = 0
     with PdfPages(tmp) as pdf:
-        for k, fig in enumerate(iter_pages(out_dir, res), start=1):
+        for k, fig in enumerate(pages, start=1):
+            n = k
             if check_layout:
-                problems += [f"page {k}: {p}" for p in text_overflow(fig)]
+                problems += [f"{name} page {k}: {p}" for p in text_overflow(fig)]
             if on_page is not None:
-                on_page(k, fig)
+                on_page(name, k, fig)
             pdf.savefig(fig)
             plt.close(fig)
+    return tmp, problems, n
+
+
+def _document(out_dir: Path, name: str, check_layout: bool) -> tuple[str, list[str]]:
+    """Write one document of a build to a temporary file (a worker process's job); its path and layout problems."""
+    res = json.loads((out_dir / "results.json").read_text())
+    if name == "report.html":
+        from reports import html as html_mod
+
+        return str(html_mod.write_tmp(out_dir, res)), []
+    pages = iter_pages(out_dir, res) if name == "benchmark.pdf" else iter_appendix_pages(out_dir, res)
+    tmp, problems, _ = _write_pdf(out_dir / name, pages, name, check_layout, None)
+    return str(tmp), problems
+
+
+def build(out_dir: Path, check_layout: bool = False,
+          on_page: Callable[[str, int, plt.Figure], None] | None = None, html: bool = True,
+          jobs: int | None = None) -> Path:
+    """Write ``benchmark.pdf``, ``appendix.pdf`` and (``html``) ``report.html`` into ``out_dir`` from
+    ``out_dir/results.json``; return the path of ``benchmark.pdf``.
+
+    ``check_layout``: raise ``ValueError`` naming the document, page and text when any text runs off its page
+    (slower: every page is drawn once more). ``on_page(document, number, figure)`` is called for every page before
+    it is written (the documents are then drawn in this process). ``jobs``: processes drawing the documents side
+    by side (default: one per CPU, at most one per document). Every file is written to a temporary name and
+    renamed once all are done: a reader never sees half a report, nor a report of two runs.
+    """
+    out_dir = Path(out_dir)
+    if not (out_dir / "results.json").is_file():
+        raise FileNotFoundError(f"{out_dir / 'results.json'} not found: a finished run's output folder is expected")
+    names = list(DOCUMENTS) + (["report.html"] if html else [])
+    jobs = min(len(names), jobs or os.cpu_count() or 1)
+    done: dict[str, tuple[str, list[str]]] = {}
+    if on_page is None and jobs > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        try:
+            # fork is cheap (nothing re-imported); a process running Ray's threads spawns fresh workers instead
+            ctx = mp.get_context("spawn" if "ray" in sys.modules else "fork")
+            with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+                futures = {n: pool.submit(_document, out_dir, n, check_layout) for n in names}
+                done = {n: f.result() for n, f in futures.items()}
+        except (ValueError, OSError, RuntimeError) as exc:  # no fork here, or a broken pool: draw them in turn
+            print(f"reports.build: drawing the documents in this process ({exc})", file=sys.stderr)
+            done = {}
+    if not done:
+        res = json.loads((out_dir / "results.json").read_text())
+        for n in names:
+            if n == "report.html":
+                from reports import html as html_mod
+
+                done[n] = (str(html_mod.write_tmp(out_dir, res)), [])
+                continue
+            pages = iter_pages(out_dir, res) if n == "benchmark.pdf" else iter_appendix_pages(out_dir, res)
+            tmp, probs, _ = _write_pdf(out_dir / n, pages, n, check_layout, on_page)
+            done[n] = (str(tmp), probs)
+    problems = [p for n in names for p in done[n][1]]
     if problems:
-        tmp.unlink(missing_ok=True)
+        for tmp, _ in done.values():
+            Path(tmp).unlink(missing_ok=True)
         raise ValueError("text runs off the page:\n" + "\n".join(problems))
-    os.chmod(tmp, 0o644)
-    tmp.replace(pdf_path)
-    return pdf_path
+    for n in names:
+        tmp = Path(done[n][0])
+        os.chmod(tmp, 0o644)
+        tmp.replace(out_dir / n)
+    return out_dir / "benchmark.pdf"
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m reports.build [OUT_DIR]``: rebuild the PDF of a finished run."""
+    """``python -m reports.build [OUT_DIR]``: rebuild the PDFs and the HTML page of a finished run."""
     argv = sys.argv[1:] if argv is None else argv
     out = Path(argv[0]) if argv else Path(__file__).resolve().parent / "out"
-    print(build(out))
+    if not (out / "results.json").is_file():
+        print(f"reports.build: {out / 'results.json'} not found (a finished run's output folder is expected)",
+              file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    pdf = build(out)
+    print(f"{pdf}\n{out / 'appendix.pdf'}\n{out / 'report.html'}\n({time.perf_counter() - t0:.1f} s)")
     return 0
 
 

@@ -75,11 +75,11 @@ def roc_figure(split: str, task: str, td: dict, sd: dict, det: dict) -> plt.Figu
         ax.axvline(matched, color="tab:olive", ls=":", lw=1, label=f"1 alarm in test ({matched:.3g}/h)")
     ax.set_xlabel("false alarms per hour, measured on contact-free test samples", fontsize=8)
     fig.text(0.01, 0.005, f"ROC points with the alarm on for more than {MAX_ALARM_TIME_PCT:g} % of the contact-free "
-             "time are left out (merged events undercount there).", fontsize=6, va="bottom")
+             "time are left out (merged events undercount there).", fontsize=7, va="bottom")
     ax.set_ylabel("contacts detected [%] (best at ≤ x; dots: sweep points)")
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=6, ncol=2, loc="lower right")
+    ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
     ax.set_title(fit_text(f"ROC: {split}, {task.replace('_', ' ')}", 6.0, 10), fontsize=10)
     key = next((k for r in td["rows"] for k in r if k.startswith("detected @")), None)
     xs, ys, names = [], [], []
@@ -93,11 +93,11 @@ def roc_figure(split: str, task: str, td: dict, sd: dict, det: dict) -> plt.Figu
     for x, y, nm in zip(xs, ys, names):
         ax2.scatter([x], [y], s=30 if nm != "persistence" else 60,
                     color="firebrick" if nm == "persistence" else "tab:blue", zorder=3)
-        ax2.annotate(nm, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        ax2.annotate(nm, (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
     for r in td["rows"]:
         if r["detector"] in (OBSERVER, ORACLE) and key and np.isfinite(_num(r.get(key))):
             ax2.axhline(_num(r[key]), **{**_style(r["detector"]), "lw": 1.0})
-            ax2.text(0.01, _num(r[key]), r["detector"], fontsize=6, transform=ax2.get_yaxis_transform(),
+            ax2.text(0.01, _num(r[key]), r["detector"], fontsize=7, transform=ax2.get_yaxis_transform(),
                      va="bottom")
     ax2.set_xlabel("Σ MAE over joints on the contact-free test set [Nm]")
     ax2.set_ylabel(fit_text(f"detected @ ≤ {matched:.3g} false alarms/h measured [%]", 3.0, 8), fontsize=8)
@@ -158,7 +158,7 @@ def traces_figure(split: str, task: str, td: dict, det: dict) -> plt.Figure | No
             ax.axhline(-c, color="tab:red", ls="--", lw=0.9)
             ax.axvspan(0.0, float(tr["duration_s"]), color="gold", alpha=0.15)
             ax.grid(alpha=0.3)
-            ax.tick_params(labelsize=6)
+            ax.tick_params(labelsize=7)
             if i == 0:
                 ax.set_title(fit_text(f"{tr['kind']} on J{tr['joint'] + 1}, {tr['phase']}, "
                                       f"{tr['torque_nm']:+.1f} Nm", 3.3, 8), fontsize=8)
@@ -166,7 +166,7 @@ def traces_figure(split: str, task: str, td: dict, det: dict) -> plt.Figure | No
                 ax.set_ylabel(fit_text(name, 1.3, 7) + "\n[Nm]", fontsize=7)
             if i == len(rows) - 1:
                 ax.set_xlabel("t from contact onset [s]", fontsize=7)
-    axes[0, 0].legend(fontsize=5, loc="upper left")
+    axes[0, 0].legend(fontsize=7, loc="upper left")
     fig.suptitle(fit_text(f"Residuals around injected contacts: {split}, {task.replace('_', ' ')} (thresholds for "
                           f"{det.get('false_alarms_per_h', 1):g} false alarm/h set on validation)", 10.0, 10),
                  fontsize=10)
@@ -212,7 +212,7 @@ def pushes_figure(ur: dict) -> plt.Figure | None:
         ax.set_xlabel("t [s]", fontsize=8)
         ax.grid(alpha=0.3)
         ax.tick_params(labelsize=7)
-    axes[0, 0].legend(fontsize=6, ncol=6, loc="upper right")
+    axes[0, 0].legend(fontsize=7, ncol=6, loc="upper right")
     n = len(eps)
     jit = [e["onset_jitter_s"] for e in eps]
     txt = (f"{n} labelled episodes; onset jitter over {labels.get('n_variants', '?')} detector settings: median "

@@ -203,7 +203,7 @@ def traces(trace: dict, title: str, simulated: bool) -> plt.Figure:
         if visible:
             visible[-1].set_xlabel("t [s]")
             visible[-1].tick_params(labelbottom=True)
-    axes[0, 0].legend(fontsize=6)
+    axes[0, 0].legend(fontsize=7)
     fig.suptitle(fit_text(title, 9.0, 12))
     _stamp(fig, simulated)
     fig.tight_layout()
@@ -301,9 +301,9 @@ def _curve_panel(ax: plt.Axes, title: str, units: list[dict], width_in: float) -
                  color="#9a5200" if flagged else "black")
     ax.set_xlabel("samples seen" if by_samples else "epoch", fontsize=7)
     ax.set_ylabel("loss", fontsize=7)
-    ax.tick_params(labelsize=6)
+    ax.tick_params(labelsize=7)
     ax.grid(alpha=0.3, which="both", lw=0.4)
-    ax.legend(fontsize=5.5, loc="upper right", framealpha=0.7)
+    ax.legend(fontsize=7, loc="upper right", framealpha=0.7)
 
 
 def learning_curves(groups: dict[str, list[dict]], title: str, simulated: bool,
@@ -329,9 +329,130 @@ def learning_curves(groups: dict[str, list[dict]], title: str, simulated: bool,
         fig.suptitle(fit_text(title + (f" (page {k + 1} of {len(chunks)})" if len(chunks) > 1 else ""), 11.0, 11),
                      fontsize=11)
         fig.text(0.01, 0.005, "thick: validation loss; thin: training loss; ★ best epoch (weights kept); "
-                 "○ validation loss before training; dashed: not converged or failed.", fontsize=6.5,
+                 "○ validation loss before training; dashed: not converged or failed.", fontsize=7,
                  ha="left", va="bottom")
         _stamp(fig, simulated)
         fig.tight_layout(rect=(0, 0.025, 1, 0.97))
         figs.append(fig)
     return figs
+
+
+# --- the headline figure ---------------------------------------------------------------------------------------
+def headline_figure(h, title: str, simulated: bool | str, size: tuple[float, float] = A4_LANDSCAPE,
+                    top: float = 0.92, subtitle: str = "") -> plt.Figure:
+    """Every predictor's Σ MAE per split (columns) and task (rows) as a point with its spread over seeds (or
+    folds), grouped by family (colour; a gap between families). Hollow: not converged; a red cross at the right
+    edge: FAILED; a star: the column's best converged predictor. Persistence (dashed) and the noise floor (dotted,
+    shaded below) are reference lines. ``h``: a :class:`reports.headline.Headline`."""
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    from reports import headline as hl
+    from reports.results import task_label
+
+    splits = list(dict.fromkeys(s for s, _ in h.columns))
+    tasks = list(dict.fromkeys(t for _, t in h.columns))
+    names_of = {t: [n for n in h.names if any((s, t) in h.points[n] for s in splits)] for t in tasks}
+    fig = plt.figure(figsize=size)
+    if not h.columns:
+        fig.text(0.5, 0.5, "no scored units", ha="center", va="center")
+        return fig
+    gs = fig.add_gridspec(len(tasks), len(splits), height_ratios=[len(names_of[t]) + 2.5 for t in tasks])
+    size_pt = 7.0
+
+    def ypos(names: list[str]) -> dict[str, float]:
+        out, y, last = {}, 0.0, None
+        for n in names:
+            fam = hl.family_of(n)
+            if last is not None and fam != last:
+                y += 0.7
+            out[n] = y
+            y += 1.0
+            last = fam
+        return out
+
+    for i, task in enumerate(tasks):
+        pos = ypos(names_of[task])
+        axes_row = []
+        for k, split in enumerate(splits):
+            ax = fig.add_subplot(gs[i, k], sharey=axes_row[0] if axes_row else None)
+            axes_row.append(ax)
+            col = (split, task)
+            pts = {n: p for n, p in h.column(col).items() if n in pos}
+            finite = [p.mean for p in pts.values() if math.isfinite(p.mean)]
+            refs = [v for v in (h.noise_floor.get(split),) if v is not None]
+            if "persistence" in pts and math.isfinite(pts["persistence"].mean):
+                refs.append(pts["persistence"].mean)
+            vals = finite + refs
+            if not vals:
+                ax.text(0.5, 0.5, "no scored units", transform=ax.transAxes, ha="center", va="center",
+                        fontsize=size_pt)
+            lo = min(vals) if vals else 1.0
+            hi = max([p.mean + p.spread for p in pts.values() if math.isfinite(p.mean)] + vals) if vals else 2.0
+            log = lo > 0 and hi / lo > 4.0
+            for n, p in pts.items():
+                color = hl.FAMILY_COLORS[hl.family_of(n)]
+                y = pos[n]
+                if p.status == "failed" or not math.isfinite(p.mean):
+                    ax.plot([1.0], [y], marker="x", color="firebrick", ms=6, mew=1.6, ls="none",
+                            transform=ax.get_yaxis_transform(), clip_on=False)
+                    ax.text(0.985, y, "FAILED", color="firebrick", fontsize=size_pt, ha="right", va="center",
+                            weight="bold", transform=ax.get_yaxis_transform())
+                    continue
+                hollow = p.status == "not_converged"
+                ax.errorbar([p.mean], [y], xerr=[[min(p.spread, p.mean * 0.999) if log else p.spread],
+                                                [p.spread]], color=color, lw=1.0, capsize=2, ls="none")
+                ax.plot([p.mean], [y], marker="*" if p.best else "o", ms=10 if p.best else 5, color=color,
+                        mfc="white" if hollow else color, mec="k" if p.best else color, mew=0.8 if p.best else 1.2,
+                        ls="none", zorder=3)
+            if "persistence" in pts and math.isfinite(pts["persistence"].mean):
+                ax.axvline(pts["persistence"].mean, color="firebrick", ls="--", lw=0.9, zorder=1)
+            floor = h.noise_floor.get(split)
+            if floor is not None:
+                ax.axvline(floor, color="0.4", ls=":", lw=1.0, zorder=1)
+                ax.axvspan(lo * 0.5 if log else 0.0, floor, color="0.9", zorder=0)
+            if log:
+                ax.set_xscale("log")
+                ax.set_xlim(lo / 1.15, hi * 1.15)
+                ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 3.0, 5.0)))
+                ax.xaxis.set_minor_formatter(NullFormatter())
+                ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            elif vals:
+                pad = max(0.05 * (hi - lo), 0.02 * max(abs(hi), 1e-9))
+                ax.set_xlim(lo - pad, hi + pad)
+            ax.set_yticks(list(pos.values()))
+            if k == 0:
+                ax.set_yticklabels(list(pos), fontsize=size_pt)
+                for lab, n in zip(ax.get_yticklabels(), pos):
+                    lab.set_color(hl.FAMILY_COLORS[hl.family_of(n)])
+            else:
+                ax.tick_params(labelleft=False)
+            ax.set_ylim(max(pos.values(), default=0) + 0.8, -0.8)
+            ax.tick_params(axis="x", labelsize=size_pt)
+            ax.tick_params(axis="y", length=0)
+            ax.grid(alpha=0.3, axis="x", which="major")
+            width_in = 0.8 * size[0] / len(splits)
+            parts = ([h.titles[split]] if i == 0 else []) + [task_label(task)]
+            ax.set_title("\n".join(fit_text(p, width_in, 8, "bold") for p in parts), fontsize=8,
+                         weight="bold" if i == 0 else "normal", loc="left")
+            if i == len(tasks) - 1:
+                ax.set_xlabel("Σ MAE over joints [Nm]", fontsize=size_pt)
+    handles = [Line2D([], [], marker="o", color=c, ls="none", label=f) for f, c in hl.FAMILY_COLORS.items()
+               if any(hl.family_of(n) == f for n in h.names)]
+    handles += [Line2D([], [], marker="o", color="0.3", mfc="white", ls="none", label="not converged (hollow)"),
+                Line2D([], [], marker="*", color="0.3", mec="k", ms=9, ls="none", label="best converged"),
+                Line2D([], [], marker="x", color="firebrick", ls="none", label="FAILED"),
+                Line2D([], [], color="firebrick", ls="--", label="persistence"),
+                Line2D([], [], color="0.4", ls=":", label="noise floor")]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=size_pt, frameon=False,
+               bbox_to_anchor=(0.5, 0.012))
+    fig.suptitle(fit_text(title, 0.95 * size[0], 11, "bold"), fontsize=11, weight="bold", y=0.985, va="top",
+                 color="firebrick" if str(simulated).upper().startswith("SIMULATED") else "black")
+    if subtitle:
+        fig.text(0.5, 0.952, fit_text(subtitle, 0.95 * size[0], 7.5), fontsize=7.5, ha="center", va="top",
+                 color="0.25")
+    fig.text(0.01, 0.002, "error bars: spread over seeds (folds where the run has them); log scale where the "
+             "values span more than x4; rows ordered by family, then name.", fontsize=size_pt, va="bottom")
+    _stamp(fig, simulated)
+    fig.tight_layout(rect=(0, 0.05, 1, top))
+    return fig

@@ -1,6 +1,8 @@
 """The PDF report from a synthetic results folder: a 7-joint arm, a failed unit, a not-converged unit, long lines.
 
-Every page's text must lie inside its page. Checked for every text artist of every page through its matplotlib
+The headline (figure, table in family order, one verdict line per split and task), Tables III-V in the paper's
+form, the page budget and what goes to the appendix. Every page's text, in both PDFs, must lie inside its page and
+no text may be set below 7 pt. Checked for every text artist of every page through its matplotlib
 window extent (no extra tool needed), and, when poppler's ``pdftotext`` is installed, once more on the written PDF
 from the word boxes it extracts per page.
 """
@@ -8,9 +10,11 @@ from the word boxes it extracts per page.
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 import subprocess
+from collections import defaultdict
 from pathlib import Path
 
 import matplotlib
@@ -24,6 +28,8 @@ from matplotlib.text import Text  # noqa: E402
 from benchmark import metrics as metrics_mod  # noqa: E402
 from benchmark import tables as tables_mod  # noqa: E402
 from reports import build as build_mod  # noqa: E402
+from reports import headline as headline_mod  # noqa: E402
+from reports import paper_tables, typeset  # noqa: E402
 
 N_JOINTS = 7
 SPLITS = ("low_speed_multi_load", "multi_speed_low_load", "multi_speed_high_load")
@@ -148,65 +154,206 @@ def _page_texts(fig: plt.Figure) -> list[str]:
     return [t.get_text() for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
 
 
+def _small_fonts(fig: plt.Figure) -> list[str]:
+    """Visible, non-empty texts of a page set below 7 pt (tick labels of ticks not drawn are empty)."""
+    return [f"{t.get_text()[:40]!r} at {t.get_fontsize():g} pt" for t in fig.findobj(Text)
+            if t.get_visible() and t.get_text().strip() and t.get_fontsize() < build_mod.MIN_FONT - 1e-9]
+
+
 @pytest.fixture(scope="module")
-def report(tmp_path_factory) -> tuple[Path, dict, list[list[str]], list[str]]:
-    """The synthetic folder (with its PDF), its results, the text of every page, every text that runs off a page."""
+def report(tmp_path_factory) -> dict:
+    """The synthetic folder (with its PDFs), its results, per document the text of every page and the axes count of
+    every page, every text that runs off a page and every font below 7 pt."""
     out = tmp_path_factory.mktemp("report")
     res = make_results(out)
-    texts: list[list[str]] = []
-    problems: list[str] = []
+    rep: dict = {"out": out, "res": res, "texts": defaultdict(list), "axes": defaultdict(list), "problems": [],
+                 "small": [], "figs": {}}
 
-    def inspect(k: int, fig: plt.Figure) -> None:
-        problems.extend(f"page {k}: {p}" for p in build_mod.text_overflow(fig))
-        texts.append(_page_texts(fig))
+    def inspect(doc: str, k: int, fig: plt.Figure) -> None:
+        rep["problems"].extend(f"{doc} page {k}: {p}" for p in build_mod.text_overflow(fig))
+        rep["small"].extend(f"{doc} page {k}: {p}" for p in _small_fonts(fig))
+        rep["texts"][doc].append(_page_texts(fig))
+        rep["axes"][doc].append(len([ax for ax in fig.axes if ax.get_visible()]))
 
-    build_mod.build(out, on_page=inspect)
-    return out, res, texts, problems
-
-
-def test_no_text_runs_off_any_page(report):
-    _, _, texts, problems = report
-    assert len(texts) > 10
-    assert not problems, "\n".join(problems)
+    build_mod.build(out, on_page=inspect, html=False)
+    return rep
 
 
-def test_first_page_holds_the_headline_and_the_verdict(report):
-    _, res, texts, _ = report
-    first = "\n".join(texts[0])
-    assert "SIMULATED data (CURA6 twin)" in first
-    assert "Verdict" in first and "A short first paragraph." in first
-    assert "III: Low-speed," in first and "multi-load" in first and "inverse dynamics" in first
-    assert "FAILED" in first and tables_mod.NOT_CONVERGED_MARK in first
-    assert "*" in first  # the best converged predictor of each column
-    assert "six-joint" not in " ".join(" ".join(p) for p in texts)
-    # the unbreakable token was broken, not clipped: all of its characters are on the pages
-    assert sum(t.count("x" * 20) for page in texts for t in page) >= 1
-    assert sum(len(m) for page in texts for t in page for m in re.findall("x{10,}", t)) >= len(LONG_WORD)
+def test_no_text_runs_off_any_page_and_no_font_below_7pt(report):
+    assert len(report["texts"]["benchmark.pdf"]) > 8 and len(report["texts"]["appendix.pdf"]) > 10
+    assert not report["problems"], "\n".join(report["problems"])
+    assert not report["small"], "\n".join(report["small"][:20])
 
 
-def test_headline_never_marks_a_not_converged_or_failed_row(report):
-    _, res, _, _ = report
+def test_page_budget_and_what_goes_to_the_appendix(report):
+    main, app = report["texts"]["benchmark.pdf"], report["texts"]["appendix.pdf"]
+    assert len(main) <= 20
+    titles_main = {page[0] for page in main if page}
+    joined_app = " ".join(t for page in app for t in page)
+    assert not any(t.startswith("Learning curves") for page in main for t in page)
+    assert "Learning curves: III: Low-speed, multi-load, forecast" in joined_app
+    assert any(t.startswith("ROC") for page in app for t in page) or "detection" not in report["res"]
+    assert any(t.startswith("Moving and resting samples") for t in titles_main)
+    # the wide every-metric tables: appendix only
+    assert any(t.startswith("Table for low_speed_multi_load, forecast task") for page in app for t in page)
+    assert not any(t.startswith("Table for ") for page in main for t in page)
+
+
+def test_first_page_is_the_headline_figure(report):
+    first = report["texts"]["benchmark.pdf"][0]
+    joined = "\n".join(first)
+    assert "SIMULATED data (CURA6 twin)" in joined
+    assert report["axes"]["benchmark.pdf"][0] == len(SPLITS) * len(TASKS)  # one panel per split and task
+    flat = " ".join(t.replace("\n", " ") for t in first)
+    for title in ("III: Low-speed, multi-load", "IV: Multi-speed, low-load", "V: Multi-speed, high-load"):
+        assert title in flat  # the whole title, wrapped at spaces only
+    assert "FAILED" in flat and "not converged (hollow)" in flat and "noise floor" in flat and "persistence" in flat
+
+
+def test_headline_table_and_verdict_on_page_two(report):
+    second = " ".join(t.replace("\n", " ") for t in report["texts"]["benchmark.pdf"][1])
+    assert "Verdict" in second and "family" in second and "III: Low-speed, multi-load" in second
+    assert "FAILED" in second and tables_mod.NOT_CONVERGED_MARK in second
+    assert "noise floor (measured vs noise-free τ)" in second
+
+
+def test_headline_rows_in_family_order_and_marks(report):
+    res = report["res"]
+    h = headline_mod.build_headline(res, tables_mod.aggregate(build_mod.main_records(res)))
+    fams = [headline_mod.FAMILIES.index(headline_mod.family_of(n)) for n in h.names]
+    assert fams == sorted(fams)
+    for f in set(fams):  # within a family, by name
+        names = [n for n, k in zip(h.names, fams) if k == f]
+        assert names == sorted(names)
+    col = (SPLITS[0], "forecast")
+    pts = h.column(col)
+    assert pts["mc_lstm"].status == "not_converged" and not pts["mc_lstm"].best  # lowest error, not converged
+    assert pts["cnn_tcn"].status == "failed" and not math.isfinite(pts["cnn_tcn"].mean)
+    assert "tcn [zero-phase]" in pts and not pts["tcn [zero-phase]"].ranked
+    for c in h.columns:
+        best = [n for n, p in h.column(c).items() if p.best]
+        assert len(best) <= 1
+        if best:  # the minimum over converged default-filter rows: an oracle over the points themselves
+            ranked = [p.mean for p in h.column(c).values() if p.ranked]
+            assert h.column(c)[best[0]].mean == min(ranked) and h.column(c)[best[0]].status == "ok"
+    table = headline_mod.headline_table(h)
+    texts = {(r[1].text): r for r in table.rows}
+    k = 2 + h.columns.index(col)
+    assert texts["cnn_tcn"][k].text == "FAILED" and texts["mc_lstm"][k].text.endswith(tables_mod.NOT_CONVERGED_MARK)
+    assert not texts["mc_lstm"][k].bold and sum(r[k].bold for r in table.rows) == 1
+    assert [t for t, _ in table.header[0][2:]] == [h.titles[s] for s in SPLITS]
+
+
+def test_verdict_one_line_per_split_and_task(report):
+    res = report["res"]
+    h = headline_mod.build_headline(res, tables_mod.aggregate(build_mod.main_records(res)))
+    lines = headline_mod.verdicts(h)
+    assert len(lines) == len(h.columns) == len(SPLITS) * len(TASKS)
+    width = build_mod.PageFlow("x").width
+    size = build_mod.verdict_size(lines, width)
+    if any(len(build_mod.wrap_text(ln, width, size)) > 1 for ln in lines):
+        lines = headline_mod.verdicts(h, short=True)
+    assert all(len(build_mod.wrap_text(ln, width, size)) == 1 for ln in lines)
+    first = lines[0]
     agg = tables_mod.aggregate(build_mod.main_records(res))
-    grid, _ = build_mod.headline_grid(res, agg)
-    col = 1 + [h.split("\n")[0] for h in grid.header[1:]].index("III: Low-speed, multi-load")
-    cells = {row[0]: row[col] for row in grid.rows}
-    assert cells["mc_lstm"].endswith(tables_mod.NOT_CONVERGED_MARK)  # lowest error, not converged: not starred
-    assert cells["cnn_tcn"] == "FAILED"
-    starred = [name for name, c in cells.items() if c.endswith("*")]
-    assert len(starred) == 1 and starred[0] not in ("mc_lstm", "cnn_tcn") and "[" not in starred[0]
-    assert "tcn [zero-phase]" in cells
+    sel = agg[(agg["split"] == SPLITS[0]) & (agg["task"] == "forecast") & (agg["filter"] == "causal")]
+    ok = sel[sel["status"] == "ok"].sort_values("sum_mae")
+    win, lmi = ok.iloc[0], ok[ok["predictor"] == "rigid_body_lmi"].iloc[0]
+    assert first.startswith(f"III: Low-speed, multi-load, forecast: {win['predictor']} {win['sum_mae']:.2f} ± ")
+    assert f"vs classical rigid_body_lmi {win['sum_mae'] - lmi['sum_mae']:+.2f}" in first
+    assert "1 not converged" in first and "1 FAILED" in first  # mc_lstm (lowest error) and cnn_tcn
+    page = " ".join(report["texts"]["benchmark.pdf"][1])
+    assert sum(page.count(ln) for ln in lines) == len(lines)
+
+
+def test_family_of_every_known_name():
+    f = headline_mod.family_of
+    assert f("persistence") == f("arx") == f("arx_inc") == f("persistence [zero-phase]") == headline_mod.BASELINES
+    assert f("rigid_body_lmi") == f("cubic_friction") == f("classical_persistence") == headline_mod.CLASSICAL
+    assert f("hybrid") == f("hybrid_inc") == f("gp_residual") == f("rff_residual") == f("gp") == headline_mod.SEMI
+    assert f("cnn_tcn_opt") == f("mc_lstm") == f("tcn [zero-phase]") == f("cnn_tcn_inc") == headline_mod.NETWORKS
+    assert f("something_new") == headline_mod.OTHER
+    from learners.registry import REGISTRY
+
+    assert all(f(name) != headline_mod.OTHER for name in REGISTRY)
+
+
+def test_tables_three_to_five_as_the_paper_prints_them(report):
+    main = report["texts"]["benchmark.pdf"]
+    heads = [page[0] for page in main if page and page[0].startswith("Table ")]
+    assert [h.split(":")[0] for h in heads] == ["Table III", "Table IV", "Table V"]
+    res = report["res"]
+    agg = tables_mod.aggregate(build_mod.main_records(res))
+    table = paper_tables.paper_form(res, agg, SPLITS[0], "forecast")
+    rows = {(r[0].text or prev, r[1].text): r for prev, r in _with_names(table.rows)}
+    assert not any("REAL CURA6" in name for name, _ in rows)  # 7 joints here: the paper's 6-joint row is left out
+    tcn = agg[(agg["split"] == SPLITS[0]) & (agg["task"] == "forecast") & (agg["predictor"] == "tcn")
+              & (agg["filter"] == "causal")].iloc[0]
+    mae = [float(c.text) for c in rows[("TCN", "MAE [Nm]")][2:2 + N_JOINTS]]
+    assert np.allclose(mae, [tcn[f"mae{j}"] for j in range(1, N_JOINTS + 1)], atol=6e-3)
+    pct = [float(c.text) for c in rows[("TCN", "Error [%]")][2:2 + N_JOINTS]]
+    assert np.allclose(pct, [tcn[f"pct{j}"] for j in range(1, N_JOINTS + 1)], atol=0.06)
+    labels = [name for name, _ in rows]
+    assert labels.index("Mc-LSTM" + tables_mod.NOT_CONVERGED_MARK) < labels.index("TCN") < labels.index(
+        "persistence")
+    assert any(name.startswith("best classical: ") for name in labels)
+    assert rows[("CNN-TCN", "MAE [Nm]")][-1].text == "FAILED"
+
+
+def _with_names(rows):
+    prev = ""
+    for r in rows:
+        prev = r[0].text or prev
+        yield prev, r
+
+
+def test_paper_rows_for_six_joints(tmp_path):
+    """With six joints the paper's published row stands beside the results, labelled REAL CURA6."""
+    res = {"run": {"simulated": True, "window": 16, "filters": FILTERS}, "records": [
+        {"group": "main", "split": SPLITS[2], "task": "forecast", "predictor": p, "seed": s, "window": 16,
+         "noise_scale": 1.0, "filter": "causal", "status": "ok",
+         "metrics": metrics_mod.compute_all(*_six(np.random.default_rng(s), k), np.ones(300, bool))}
+        for k, p in enumerate(("persistence", "arx", "cnn_tcn", "rigid_body_lmi", "hybrid")) for s in (0, 1)]}
+    agg = tables_mod.aggregate(res["records"])
+    table = paper_tables.paper_form(res, agg, SPLITS[2])
+    names = [r[0].text for r in table.rows if r[0].text]
+    paper = [r for r in table.rows if r[0].text.startswith("CNN-TCN, paper (REAL CURA6, other samples)")]
+    assert paper and [c.text for c in paper[0][2:8]] == ["9.03", "5.38", "5.21", "0.702", "0.663", "0.63"]
+    assert "ARX" in names and "best classical: rigid_body_lmi" in names and "best hybrid: hybrid" in names
+    assert any("22.61" in n for n in table.notes)  # Table V's misprinted sum is explained on its page
+
+
+def _six(rng, k):
+    target = rng.normal(0.0, 20.0, size=(300, 6))
+    return target + rng.normal(0.0, 0.5 + k, size=target.shape), target
+
+
+def test_typeset_numbers_right_aligned_and_wide_tables_split():
+    flow = build_mod.PageFlow("A wide typeset table", footer="SIMULATED data (CURA6 twin)")
+    flow.new_page()
+    header = [[("name", 1)] + [(f"metric {c} [Nm]", 1) for c in range(30)]]
+    rows = [[typeset.Cell(f"row {r}", align="left")] + [typeset.Cell(f"{r * c:.3f} ± 0.001", bold=(r == c))
+                                                         for c in range(30)] for r in range(45)]
+    typeset.draw(flow, typeset.Table(header=header, rows=rows))
+    texts = [t for f in flow.pages for t in f.findobj(Text) if t.get_visible() and t.get_text().strip()]
+    assert len(flow.pages) > 1 and any(t.get_text().startswith("part 2 of") for t in texts)
+    nums = [t for t in texts if t.get_text()[:1].isdigit()]
+    assert nums and all(t.get_horizontalalignment() == "right" for t in nums)
+    assert any(t.get_weight() == "bold" for t in nums)
+    for f in flow.pages:
+        assert not build_mod.text_overflow(f) and not _small_fonts(f)
+        plt.close(f)
 
 
 def test_failed_units_page_lists_the_reasons(report):
-    _, _, texts, _ = report
-    pages = [p for p in texts if any(t.startswith("Failed units (2)") for t in p)]
+    pages = [p for p in report["texts"]["benchmark.pdf"] if any(t.startswith("Failed units (2)") for t in p)]
     assert pages, "no failed-units page"
     joined = " ".join(" ".join(p) for p in pages)
     assert "non-finite loss" in joined and "RuntimeError" in joined and "wrapping)" in joined
 
 
 def test_learning_curve_page_per_split_and_task(report):
-    _, res, texts, _ = report
+    res, texts = report["res"], report["texts"]["appendix.pdf"]
     titles = [t for page in texts for t in page if t.startswith("Learning curves: ")]
     assert len(titles) == len(SPLITS) * len(TASKS)
     groups = build_mod.learning_curve_groups(res, SPLITS[0], "forecast")
@@ -232,21 +379,23 @@ def _pdftotext_pages(pdf: Path) -> list[dict]:
     return pages
 
 
-def test_pdf_is_written_and_every_word_lies_inside_its_page(report):
-    out, _, texts, _ = report
-    pdf = out / "benchmark.pdf"
-    assert pdf.exists() and pdf.stat().st_size > 10_000
+def test_pdfs_are_written_and_every_word_lies_inside_its_page(report):
+    out = report["out"]
+    for doc in build_mod.DOCUMENTS:
+        pdf = out / doc
+        assert pdf.exists() and pdf.stat().st_size > 10_000
     if shutil.which("pdftotext") is None:
         pytest.skip("pdftotext (poppler-utils) not installed; the matplotlib extent check covers the layout")
-    pages = _pdftotext_pages(pdf)
-    assert len(pages) == len(texts)
-    bad = [f"page {k}: {w[4]!r} at x {w[0]:.0f}..{w[2]:.0f}, y {w[1]:.0f}..{w[3]:.0f}"
-           for k, p in enumerate(pages, start=1) for w in p["words"]
-           if w[0] < -0.5 or w[1] < -0.5 or w[2] > p["width"] + 0.5 or w[3] > p["height"] + 0.5]
-    assert not bad, "\n".join(bad[:20])
-    first = subprocess.run(["pdftotext", "-layout", "-f", "1", "-l", "1", str(pdf), "-"], check=True,
-                           capture_output=True, text=True).stdout
-    assert "SIMULATED data (CURA6 twin)" in first and "Verdict" in first
+    for doc in build_mod.DOCUMENTS:
+        pages = _pdftotext_pages(out / doc)
+        assert len(pages) == len(report["texts"][doc])
+        bad = [f"{doc} page {k}: {w[4]!r} at x {w[0]:.0f}..{w[2]:.0f}, y {w[1]:.0f}..{w[3]:.0f}"
+               for k, p in enumerate(pages, start=1) for w in p["words"]
+               if w[0] < -0.5 or w[1] < -0.5 or w[2] > p["width"] + 0.5 or w[3] > p["height"] + 0.5]
+        assert not bad, "\n".join(bad[:20])
+    second = subprocess.run(["pdftotext", "-layout", "-f", "2", "-l", "2", str(out / "benchmark.pdf"), "-"],
+                            check=True, capture_output=True, text=True).stdout
+    assert "SIMULATED data (CURA6 twin)" in second and "Verdict" in second
 
 
 def test_measured_data_is_labelled_measured(tmp_path):
@@ -255,6 +404,11 @@ def test_measured_data_is_labelled_measured(tmp_path):
     text = " ".join(_page_texts(fig))
     plt.close(fig)
     assert "MEASURED data (ur10e)" in text and "SIMULATED" not in text
+
+
+def test_rebuild_command_needs_a_finished_run(tmp_path, capsys):
+    assert build_mod.main([str(tmp_path)]) == 2
+    assert "results.json not found" in capsys.readouterr().err
 
 
 def test_long_text_continues_and_wide_tables_split():
@@ -268,7 +422,7 @@ def test_long_text_continues_and_wide_tables_split():
     assert all("(continued)" in t for t in titles[1:])
     assert any("part 2 of" in t for t in titles)
     for f in flow.pages:
-        assert not build_mod.text_overflow(f)
+        assert not build_mod.text_overflow(f) and not _small_fonts(f)
         plt.close(f)
 
 
