@@ -124,6 +124,7 @@ def load_model(out: Path, d: str):
     import os
     import tempfile
 
+    import learners.registry  # noqa: F401 (the allow-list of the file format)
     from learners.base import load
 
     data = get(out, d, "model")

@@ -10,23 +10,25 @@
   weights, input/target scaling, training history, identified model and robot) in one file that loads without
   running code (below).
 
-File format (version 2). One ``torch.save`` file holding exactly ``{"meta": str, "tensors": {str: Tensor}}``: it
-loads with ``torch.load(weights_only=True)``, which rebuilds dicts, strings and tensors only and refuses every other
-object. ``tensors`` holds every array (numpy arrays stored as tensors of their dtype, network weights as they are).
-``meta`` is strict JSON text: ``format``, ``version``, ``class`` (qualified class name), ``name`` (registry name or
-null), ``params`` (the hyperparameters) and ``state`` (what ``_get_state`` returns). Inside ``params``/``state``,
-JSON values stand for themselves and tagged objects ``{"__tb__": tag, ...}`` for the rest: ``ndarray`` / ``tensor``
-(``key`` into ``tensors``), ``tuple``, ``dict`` (non-string keys), ``float`` (``nan``/``inf``), ``dataclass`` (one
-of the project's dataclasses in the fixed list ``_DATACLASSES`` -- ``RobotModel``, ``Payload``, ``FrictionModel``,
-``JointFriction``, ``IdentifiedModel``, ``Layout``, ``BaseParameters`` -- field by field, rebuilt by its own
-constructor; a robot referenced twice, e.g. as the ``robot`` hyperparameter and inside the identified model, is
-stored once and then referenced by ``ref``) and ``pinocchio.Model`` (joint types, axes, placements, body inertias,
-frames, gravity and per-joint vectors; rebuilt bit for bit through Pinocchio's API, no deserialiser runs). Saving
-any other type raises ``ValueError``. :func:`load` instantiates only a class of the predictor registry
-(:data:`learners.registry.REGISTRY`): by the registry ``name`` (the recorded class must match it) or, for a
-predictor built without a name, by the qualified class name in the allow-list of registry classes; nothing is ever
-imported from a string in the file. Anything else -- a pickle with other objects, a class, name or dataclass outside
-these lists, unknown tags, fields or parameters -- is refused with a ``ValueError`` saying why.
+File format (version 3; version 2 files, whose networks kept their training settings as flat parameters, load with
+those folded into one ``Training``). One ``torch.save`` file holding exactly ``{"meta": str, "tensors": {str:
+Tensor}}``: it loads with ``torch.load(weights_only=True)``, which rebuilds dicts, strings and tensors only and
+refuses every other object. ``tensors`` holds every array (numpy arrays stored as tensors of their dtype, network
+weights as they are). ``meta`` is strict JSON text: ``format``, ``version``, ``class`` (qualified class name),
+``name`` (registry name or null), ``params`` (the hyperparameters) and ``state`` (what ``_get_state`` returns).
+Inside ``params``/``state``, JSON values stand for themselves and tagged objects ``{"__tb__": tag, ...}`` for the
+rest: ``ndarray`` / ``tensor`` (``key`` into ``tensors``), ``tuple``, ``dict`` (non-string keys), ``float``
+(``nan``/``inf``), ``dataclass`` (one of the project's dataclasses in the fixed list ``_DATACLASSES`` --
+``Training``, ``RobotModel``, ``Payload``, ``FrictionModel``, ``JointFriction``, ``IdentifiedModel``, ``Layout``,
+``BaseParameters`` -- field by field, rebuilt by its own constructor; a robot referenced twice, e.g. as the
+``robot`` hyperparameter and inside the identified model, is stored once and then referenced by ``ref``) and
+``pinocchio.Model`` (joint types, axes, placements, body inertias, frames, gravity and per-joint vectors; rebuilt
+bit for bit through Pinocchio's API, no deserialiser runs). Saving any other type raises ``ValueError``.
+:func:`load` instantiates only a class of the predictor registry (:data:`learners.registry.REGISTRY`): by the
+registry ``name`` (the recorded class must match it) or, for a predictor built without a name, by the qualified
+class name in the allow-list of registry classes; nothing is ever imported from a string in the file. Anything else
+-- a pickle with other objects, a class, name or dataclass outside these lists, unknown tags, fields or parameters
+-- is refused with a ``ValueError`` saying why.
 """
 
 from __future__ import annotations
@@ -42,7 +44,9 @@ import numpy as np
 from learners.windows import TASKS, WindowSet, n_features  # noqa: F401 (n_features re-exported)
 
 FORMAT = "torquebench-predictor"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
+#: older versions still read (see the module docstring)
+READABLE_VERSIONS = (2, 3)
 
 
 def check_windows(ws: WindowSet, *, tasks: tuple[str, ...] = TASKS, task: str | None = None,
@@ -85,19 +89,44 @@ def check_windows(ws: WindowSet, *, tasks: tuple[str, ...] = TASKS, task: str | 
 
 
 class Predictor:
-    """Base class. Subclasses implement ``fit``, ``predict``, ``_get_state`` and ``_set_state``."""
+    """Base class. Subclasses implement ``fit``, ``predict``, ``_get_state`` and ``_set_state``.
+
+    The constructor of a subclass is keyword-only, names every hyperparameter (no ``**kwargs``) and only stores
+    each one unchanged under its own name (:meth:`clone` refuses a class that alters one). Class tags say what the
+    benchmark must give a predictor, so no code matches class or parameter names:
+
+    * ``tasks``: the tasks the class supports (a registry name may support fewer);
+    * ``is_network``: trained by gradient descent, takes ``training`` (:class:`learners.training.Training`) and
+      records a learning curve (``training_``), subject to the convergence criterion;
+    * ``needs_robot``: identifies a physics model, takes ``robot`` (a
+      :class:`identification.robot.RobotModel`) and ``max_samples`` (identification samples).
+    """
 
     #: tasks the predictor supports
     tasks: ClassVar[tuple[str, ...]] = TASKS
+    #: trained by gradient descent: takes ``training``, has a learning curve and a convergence status
+    is_network: ClassVar[bool] = False
+    #: identifies a physics model: takes ``robot`` and ``max_samples``
+    needs_robot: ClassVar[bool] = False
     #: registry name (set by :mod:`learners.registry` when built by name; informational)
     name: str | None = None
+
+    @classmethod
+    def tags(cls) -> dict[str, Any]:
+        """The class tags: ``tasks``, ``is_network``, ``needs_robot``."""
+        return {"tasks": cls.tasks, "is_network": cls.is_network, "needs_robot": cls.needs_robot}
 
     # --- hyperparameters ---------------------------------------------------------------------------------------
     @classmethod
     def _param_names(cls) -> list[str]:
+        """The constructor's keyword parameters; ``TypeError`` for a constructor taking ``*args``/``**kwargs``
+        (its hyperparameters could not be listed, so neither cloned nor saved)."""
         sig = inspect.signature(cls.__init__)
-        return [p.name for p in sig.parameters.values()
-                if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        var = [p.name for p in sig.parameters.values() if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+        if var:
+            raise TypeError(f"{cls.__name__}.__init__ takes *{var[0]}: a predictor's constructor must name every "
+                            "hyperparameter (scikit-learn's convention)")
+        return [p.name for p in sig.parameters.values() if p.name != "self"]
 
     def get_params(self) -> dict[str, Any]:
         """Constructor arguments (the hyperparameters) of this predictor."""
@@ -112,10 +141,18 @@ class Predictor:
         return self
 
     def clone(self) -> Predictor:
-        """A new, unfitted predictor with the same hyperparameters (and registry name)."""
+        """A new, unfitted predictor with deep copies of the same hyperparameters (and registry name).
+
+        As scikit-learn's ``clone``: ``RuntimeError`` when the constructor did not store a parameter as given (a
+        constructor that transforms its arguments breaks ``get_params``/``set_params`` and the saved file)."""
         import copy
 
-        obj = type(self)(**{k: copy.deepcopy(v) if k != "robot" else v for k, v in self.get_params().items()})
+        params = {k: copy.deepcopy(v) for k, v in self.get_params().items()}
+        obj = type(self)(**params)
+        for k, v in params.items():
+            if getattr(obj, k, None) is not v:
+                raise RuntimeError(f"cannot clone {type(self).__name__}: its constructor does not store parameter "
+                                   f"{k!r} as given (store every argument unchanged; transform it in fit)")
         obj.name = self.name
         return obj
 
@@ -210,8 +247,8 @@ def load(path: str | os.PathLike) -> Predictor:
         raise ValueError(f"{where}: metadata is not JSON ({exc})") from exc
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ValueError(f"{where} is not a saved torquebench predictor")
-    if meta.get("version") != FORMAT_VERSION:
-        raise ValueError(f"{where}: format version {meta.get('version')!r}, expected {FORMAT_VERSION}")
+    if meta.get("version") not in READABLE_VERSIONS:
+        raise ValueError(f"{where}: format version {meta.get('version')!r}, expected one of {READABLE_VERSIONS}")
     try:
         cls = _predictor_class(meta.get("class"), meta.get("name"))
         dec = _Decoder(blob["tensors"])
@@ -219,6 +256,11 @@ def load(path: str | os.PathLike) -> Predictor:
         state = dec.decode(meta.get("state"))
         if not isinstance(params, dict) or not isinstance(state, dict):
             raise ValueError("params and state must be objects")
+        if meta["version"] == 2 and cls.is_network:  # flat training settings -> one Training
+            from learners.training import split_options
+
+            params, training = split_options(params)
+            params["training"] = training
         bad = sorted(set(params) - set(cls._param_names()))
         if bad:
             raise ValueError(f"{cls.__name__} has no parameter(s) {bad}")
@@ -236,7 +278,7 @@ def load(path: str | os.PathLike) -> Predictor:
 _TAG = "__tb__"
 _NUMPY_KINDS = "biufc"  # bool, int, uint, float, complex: the dtypes a tensor holds
 #: the project's dataclasses a file may hold, stored field by field and rebuilt by their constructors
-_DATACLASSES = ("identification.robot.RobotModel", "identification.robot.Payload",
+_DATACLASSES = ("learners.training.Training", "identification.robot.RobotModel", "identification.robot.Payload",
                 "identification.friction.FrictionModel", "identification.friction.JointFriction",
                 "identification.identify.IdentifiedModel", "identification.identify.Layout",
                 "identification.base.BaseParameters")
@@ -252,17 +294,31 @@ def _qualified(cls: type) -> str:
     return f"{cls.__module__}.{cls.__qualname__}"
 
 
+#: the predictor registry (:data:`learners.registry.REGISTRY`), handed over by that module when it is imported
+#: (:func:`use_registry`): this lower module never imports it (data flows one way; tests/test_imports.py)
+_REGISTRY: list[dict[str, Any]] = []
+
+
+def use_registry(registry: dict[str, Any]) -> None:
+    """Make ``registry`` (name -> entry whose first item is the class; the dict itself, so that later entries
+    count) the allow-list of the file format."""
+    _REGISTRY[:] = [registry]
+
+
+def _registry() -> dict[str, Any]:
+    if not _REGISTRY:
+        raise ValueError("the predictor registry is not loaded: import learners.registry before saving or loading")
+    return _REGISTRY[0]
+
+
 def _allowed_classes() -> dict[str, type[Predictor]]:
     """Qualified name -> class of every class in :data:`learners.registry.REGISTRY` (the allow-list)."""
-    from learners.registry import REGISTRY
-
-    return {_qualified(entry[0]): entry[0] for entry in REGISTRY.values()}
+    return {_qualified(entry[0]): entry[0] for entry in _registry().values()}
 
 
 def _predictor_class(class_name: Any, name: Any) -> type[Predictor]:
     """The class a file names, looked up in the registry (by registry name, else in the allow-list); never imported."""
-    from learners.registry import REGISTRY
-
+    REGISTRY = _registry()  # noqa: N806 (the registry's own name)
     allowed = _allowed_classes()
     if name is not None:
         if not isinstance(name, str) or name not in REGISTRY:

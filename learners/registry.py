@@ -3,6 +3,10 @@
 Every forecast network (and ARX) has an ``*_inc`` twin trained on the increment ``tau(t+1) - tau(t)`` (forecast
 tasks only).
 ``TASKS_OF[name]`` lists the tasks a name supports.
+
+Options of a name (:func:`option_names`) are its class's constructor parameters and, for a network
+(``is_network`` tag), the fields of :class:`learners.training.Training` given flat: :func:`make` folds those into
+the ``training`` parameter (:func:`learners.training.split_options`, the one mapping from flat settings to it).
 """
 
 from __future__ import annotations
@@ -10,11 +14,13 @@ from __future__ import annotations
 from typing import Any
 
 from learners.arx import ARXPredictor
-from learners.base import Predictor
+from learners.base import Predictor, use_registry
 from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
 from learners.persistence import PersistencePredictor
 from learners.physics import ClassicalPersistencePredictor, ClassicalPredictor, HybridPredictor
+from learners.semiparametric import ResidualPredictor
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor
+from learners.training import Training, split_options
 from learners.windows import FORECAST_TASKS, TASKS
 
 ALL = TASKS
@@ -36,12 +42,22 @@ REGISTRY: dict[str, tuple[type[Predictor], dict[str, Any], tuple[str, ...], str]
     "mc_lstm": (McLSTMPredictor, {}, ALL, "multi-channel LSTM after ref. [14]"),
     "cnn_lstm": (CNNLSTMPredictor, {}, ALL, "CNN-LSTM after ref. [14]"),
     "tcn": (TCNPredictor, {}, ALL, "TCN, kernel 3, dilations 1,2,4,8"),
-    "cnn_tcn": (CNNTCNPredictor, {}, ALL, "CNN-TCN (paper Fig. 4)"),
+    "cnn_tcn": (CNNTCNPredictor, {}, ALL, "CNN-TCN (paper Fig. 4); inverse dynamics: sin q, cos q as inputs, no "
+                "linear skip (learners.train)"),
+    "cnn_tcn_paper": (CNNTCNPredictor, {"inputs": "raw", "linear_skip": False}, ALL,
+                      "CNN-TCN, the bare paper architecture: the window as it is, no linear skip path"),
     "cnn_tcn_opt": (JointwiseCNNTCNPredictor, {}, ALL, "CNN-TCN, optimised input (paper Sec. V.B, Table II)"),
     "cnn_tcn_rf": (CNNTCNPredictor, {"conv_kernel": 2, "kernel_size": 2, "dilations": (1, 2, 4)}, ALL,
                    "CNN-TCN with its receptive field fitted to a 16-step window (kernels 2, dilations 1,2,4: "
                    "16 steps; the paper's sees 63): trains in sequence mode"),
     "hybrid": (HybridPredictor, {}, ALL, "rigid_body_lmi + CNN-TCN on its residual"),
+    "gp_residual": (ResidualPredictor, {"mean": "physics", "residual": "gp"}, ALL,
+                    "cubic_friction + sparse GP (SGPR, ARD RBF) on its residual, shrunk on validation; forecast: "
+                    "classical_persistence + GP"),
+    "rff_residual": (ResidualPredictor, {"mean": "physics", "residual": "rff"}, ALL,
+                     "cubic_friction + random-Fourier-features ridge on its residual, shrunk on validation"),
+    "gp": (ResidualPredictor, {"mean": "none", "residual": "gp"}, ALL,
+           "sparse GP (SGPR, ARD RBF) on the torque (forecast: on the increment over persistence)"),
 }
 for _base in ("arx", "lstm", "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "cnn_tcn_rf", "hybrid"):
     _cls, _kw, _tasks, _desc = REGISTRY[_base]
@@ -49,6 +65,7 @@ for _base in ("arx", "lstm", "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_o
     REGISTRY[f"{_base}_inc"] = (_cls, {**_kw, "target": "increment"}, FORECASTS, _d)
 
 TASKS_OF: dict[str, tuple[str, ...]] = {k: v[2] for k, v in REGISTRY.items()}
+use_registry(REGISTRY)  # the allow-list of the safe file format (learners.base never imports this module)
 
 
 def names(task: str | None = None) -> list[str]:
@@ -60,16 +77,28 @@ def describe() -> str:
     return "\n".join(f"{k:24s} {v[3]}  [{', '.join(v[2])}]" for k, v in REGISTRY.items())
 
 
-def make(name: str, **overrides: Any) -> Predictor:
-    """A new, unfitted predictor ``name`` with its defaults updated by ``overrides`` (unknown arguments of the
-    class are rejected)."""
+def option_names(name: str) -> list[str]:
+    """What :func:`make` accepts for ``name``: the class's parameters, plus the :class:`Training` fields for a
+    network (``training`` itself included)."""
     if name not in REGISTRY:
         raise ValueError(f"unknown predictor {name!r}; valid names: {', '.join(REGISTRY)}")
+    params = REGISTRY[name][0]._param_names()
+    return params + (list(Training.field_names()) if "training" in params else [])
+
+
+def make(name: str, **overrides: Any) -> Predictor:
+    """A new, unfitted predictor ``name`` with its defaults updated by ``overrides`` (unknown arguments of the
+    class are rejected). For a network, :class:`Training` fields may be given flat (``max_epochs=5``): they
+    update ``training`` (the one given, else the registry default, else ``Training()``)."""
+    valid = set(option_names(name))
     cls, kw, _, _ = REGISTRY[name]
-    valid = set(cls._param_names())
     bad = sorted(set(overrides) - valid)
     if bad:
         raise ValueError(f"predictor {name!r} ({cls.__name__}) has no parameter(s) {bad}; valid: {sorted(valid)}")
-    obj = cls(**{**kw, **overrides})
+    params = {**kw, **overrides}
+    if "training" in cls._param_names():
+        params, training = split_options(params, kw.get("training"))
+        params["training"] = training
+    obj = cls(**params)
     obj.name = name
     return obj

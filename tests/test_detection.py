@@ -49,9 +49,9 @@ def _cfg(**detection) -> dict:
     cfg = config_mod.load("quick", None, [])
     cfg["splits"] = ["tiny"]
     cfg["tasks"] = ["forecast", "inverse_dynamics"]
-    cfg["detection"] = det._merge({"ur10e_pushes": {"enabled": False},
-                                   "contacts": {"levels": [0.1, 0.3], "ramp_s": 0.0, "gap_s": [1.0, 2.0]}},
-                                  detection)
+    cfg["detection"] = det._merge(cfg["detection"], det._merge(
+        {"ur10e_pushes": {"enabled": False}, "contacts": {"levels": [0.1, 0.3], "ramp_s": 0.0, "gap_s": [1.0, 2.0]}},
+        detection))
     return cfg
 
 

@@ -44,7 +44,6 @@ and thresholded on the UR10e excitation runs, MEASURED data, labelled so).
 from __future__ import annotations
 
 import copy
-import functools
 import math
 import traceback
 from dataclasses import dataclass, field
@@ -68,20 +67,10 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 def detection_config(cfg: dict) -> dict:
-    """The run's ``detection`` section over the defaults, which are the schema profile's (``paper.json``, keys
-    documented in ``benchmark/profiles/README.md``): one place for them."""
-    return _merge(_defaults(), cfg.get("detection", {}) or {})
-
-
-@functools.cache
-def _schema_detection() -> dict:
-    from benchmark.config import schema
-
-    return schema()["detection"]
-
-
-def _defaults() -> dict:
-    return copy.deepcopy(_schema_detection())
+    """The run's ``detection`` section (a copy). Its defaults have one place, the schema profile ``paper.json``
+    (keys documented in ``benchmark/profiles/README.md``), under every configuration :func:`benchmark.config.load`
+    builds, so every key is present."""
+    return copy.deepcopy(cfg["detection"])
 
 
 def _clean(obj):
