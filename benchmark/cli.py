@@ -43,4 +43,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"unknown command {cmd!r}\n\n{usage()}", file=sys.stderr)
         return 2
     module, func, _ = COMMANDS[cmd]
-    return int(getattr(importlib.import_module(module), func)(rest) or 0)
+    with blas_pinned():
+        return int(getattr(importlib.import_module(module), func)(rest) or 0)
+
+
+def blas_pinned(n: int = 1):
+    """Every command runs with its BLAS pools at ``n`` threads (threadpoolctl), whatever ``OPENBLAS_NUM_THREADS``
+    says: the numbers do not depend on the environment, and small least-squares problems do not slow down 5-40x
+    on a busy machine. ``run`` pins every pool again to ``training.n_threads`` (:mod:`benchmark.executors`)."""
+    import numpy  # noqa: F401 - load numpy's and scipy's BLAS, so the limit covers them
+    import scipy.linalg  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=n, user_api="blas")

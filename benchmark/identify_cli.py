@@ -412,6 +412,15 @@ def run_command(args: argparse.Namespace, log: Callable[[str], object] = print) 
 def cli_main(argv: list[str] | None = None) -> int:
     """Entry point; exit status 0, or 2 with one ``error:`` line for bad input (argparse's own errors too)."""
     args = build_parser().parse_args(argv)
+    from benchmark.run_options import check_writable_file
+
+    try:  # output paths checked before any work (a missing or read-only folder)
+        for opt in ("out", "json"):
+            if getattr(args, opt, None):
+                check_writable_file(Path(getattr(args, opt)), f"--{opt}")
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     try:
         run_command(args)

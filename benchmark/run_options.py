@@ -119,8 +119,12 @@ def check_writable_dir(path: Path, option: str) -> None:
 
 
 def check_writable_file(path: Path, option: str) -> None:
-    """A file can be written at ``path``: not a folder, and its folder writable (:func:`check_writable_dir`)."""
+    """A file can be written at ``path``: not a folder, its folder exists and is writable."""
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"{option} {path}: is a folder, expected a file path")
-    check_writable_dir(path.parent, option)
+    parent = path.parent
+    if not parent.is_dir():
+        raise ConfigError(f"{option} {path}: the folder {parent} does not exist" if not parent.exists()
+                          else f"{option} {path}: {parent} is not a folder")
+    check_writable_dir(parent, option)

@@ -1,11 +1,9 @@
-"""Shared test fixtures: models built in code, the shared UR10e data (skipped when absent, required under CI)."""
+"""Shared test fixtures: models built in code, the shared UR10e data (skipped when absent, required under CI), BLAS
+pinned to one thread in the test process."""
 
 from __future__ import annotations
 
 import os
-
-# BLAS threads on a shared 2-core machine make small QR/LS problems 5-30x slower: one thread in tests.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +33,18 @@ def ur10e_urdf() -> Path:
 @pytest.fixture(scope="session")
 def ur10e_dir() -> Path:
     return require_shared(UR10E_DIR)
+
+
+@pytest.fixture(autouse=True)
+def _blas_one_thread():
+    """BLAS at one thread in this process (threadpoolctl, what every ``python -m benchmark`` command does), never
+    through the environment: subprocesses of the tests see the user's environment. Small least-squares problems
+    otherwise run 5-40x slower on a busy 2-core machine. A run pins its own threads on top of this."""
+    import scipy.linalg  # noqa: F401 - its own BLAS, loaded so that the limit covers it
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
 
 
 @pytest.fixture

@@ -1,4 +1,5 @@
-"""Executors: the same numbers under serial, local and ray; a killed worker's unit retried once, then failed."""
+"""Executors: the same bytes under serial, local and ray (tables, aggregate, records without timings); a killed
+worker's unit retried once, then failed; more workers than units are capped."""
 
 from __future__ import annotations
 
@@ -9,43 +10,31 @@ import pytest
 
 from benchmark import executors
 from benchmark.experiment import Runner, enumerate_units
+from tests.test_env_independence import fingerprint
 from tests.test_run_integrity import silent, tiny_cfg
 
 
-def _metrics(records: list[dict]) -> list:
-    return [(r["predictor"], r["task"], r["metrics"]["all"]["mae"]) for r in records]
-
-
 @pytest.fixture(scope="module")
-def serial_records(tmp_path_factory):
+def serial_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("serial")
-    r = Runner(tiny_cfg(), out, log=silent, executor="serial")
-    r.run()
-    import json
-
-    return json.loads((out / "results.json").read_text())["records"]
+    Runner(tiny_cfg(), out, log=silent, executor="serial").run()
+    return fingerprint(out)
 
 
-def test_local_executor_gives_bit_identical_metrics(serial_records, tmp_path) -> None:
-    import json
-
-    r = Runner(tiny_cfg(), tmp_path, log=silent, executor="local", workers=2)
-    r.run()
-    local = json.loads((tmp_path / "results.json").read_text())["records"]
-    assert _metrics(local) == _metrics(serial_records)
+def test_local_executor_gives_identical_bytes(serial_run, tmp_path) -> None:
+    logs: list[str] = []
+    Runner(tiny_cfg(), tmp_path, log=logs.append, executor="local", workers=8).run()
+    assert fingerprint(tmp_path) == serial_run
+    assert any("--workers 8: capped at 3 (the units to compute)" in m for m in logs)
 
 
-def test_ray_executor_gives_bit_identical_metrics(serial_records, tmp_path) -> None:
+def test_ray_executor_gives_identical_bytes(serial_run, tmp_path) -> None:
     if not executors.ray_available():
         if os.environ.get("CI", "").lower() == "true":
             pytest.fail("CI=true but ray is not installed (make setup installs the [ray] extra)")
         pytest.skip("ray is not installed (optional extra: pip install -e '.[ray]')")
-    import json
-
-    r = Runner(tiny_cfg(), tmp_path, log=silent, executor="ray", workers=2)
-    r.run()
-    ray_recs = json.loads((tmp_path / "results.json").read_text())["records"]
-    assert _metrics(ray_recs) == _metrics(serial_records)
+    Runner(tiny_cfg(), tmp_path, log=silent, executor="ray", workers=2).run()
+    assert fingerprint(tmp_path) == serial_run
 
 
 def _ctx_and_units():

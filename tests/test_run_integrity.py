@@ -122,13 +122,25 @@ def test_unit_key_holds_the_longest_window_and_cutoff() -> None:
 
 def test_second_run_into_a_locked_folder_is_refused(tmp_path, capsys) -> None:
     with cache_mod.RunLock(tmp_path):
-        with pytest.raises(cache_mod.RunLocked, match="in use by another run"):
+        with pytest.raises(cache_mod.RunLocked, match="in use by another run") as err:
             cache_mod.RunLock(tmp_path).acquire()
+        assert str(tmp_path) in str(err.value) and f"pid {os.getpid()}" in str(err.value)  # folder and owner
         assert cli_main(["--profile", "quick", "--out", str(tmp_path)] + sum((["--set", s] for s in TINY), [])) == 3
     assert "in use" in capsys.readouterr().err
-    (tmp_path / ".run.lock").write_text(json.dumps({"host": os.uname().nodename, "pid": 2 ** 22 + 12345}))
-    with cache_mod.RunLock(tmp_path, log=silent):  # a dead owner's lock is taken over
+    with cache_mod.RunLock(tmp_path, log=silent):  # released: free again
         pass
+
+
+def test_lock_of_a_dead_run_is_no_obstacle(tmp_path) -> None:
+    """An OS lock goes with its process: a run killed with -9 while holding it leaves nothing in the way."""
+    code = ("import os, sys; from benchmark.cache import RunLock; l = RunLock(sys.argv[1]); l.acquire(); "
+            "print('held', flush=True); os.kill(os.getpid(), 9)")
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], cwd=REPO, capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=60)
+    assert proc.returncode == -signal.SIGKILL and "held" in proc.stdout
+    assert (tmp_path / ".run.owner").exists()  # its owner note is left behind, and harmless
+    with cache_mod.RunLock(tmp_path, log=silent) as lock:
+        assert lock.held and json.loads((tmp_path / ".run.owner").read_text())["pid"] == os.getpid()
 
 
 def _tables(out: Path) -> dict[str, str]:
