@@ -147,11 +147,15 @@ def identify(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndar
             tmp = IdentifiedModel(robot, method, fm.name, layout, base, res["theta_base"], None, res["theta"],
                                   np.zeros(n), res["weights"], q.shape[0])
             x_full = tmp.full_linear_params()
-            rigid = regressor_product(robot, layout, x_full, q, qd, qdd, chunk) - tmp.friction_torque(qd)
-            stribeck = fit_stribeck(qd, tau - rigid, coulomb_eps, init=stribeck)
+            rigid = regressor_product(robot, layout, x_full, q, qd, qdd, chunk)
+            rigid -= tmp.friction_torque(qd)
+            np.subtract(tau, rigid, out=rigid)  # the residual tau - rigid, in place (N, n arrays are large)
+            stribeck = fit_stribeck(qd, rigid, coulomb_eps, init=stribeck)
+            del rigid
             # re-identify on tau - tau_f (same regressor, new torque moments); the linear friction columns absorb
             # what the curve leaves
-            tau_s = tau - stribeck_torque(qd, stribeck, coulomb_eps)
+            tau_s = stribeck_torque(qd, stribeck, coulomb_eps)
+            np.subtract(tau, tau_s, out=tau_s)
             if isinstance(acc0, NormalEquations):
                 acc = acc0.with_torque(torque_moments(robot, layout, q, qd, qdd, tau_s, chunk))
             else:

@@ -93,6 +93,10 @@ class Layout:
         return np.concatenate(parts, axis=2)
 
 
+#: the name predictor files record for this type (see :data:`identification.model.IdentifiedModel`)
+Layout.__module__ = "identification.identify"
+
+
 def _check_arrays(robot, q, qd, qdd, tau=None) -> tuple[np.ndarray, ...]:
     n = robot.n
     out = []

@@ -155,6 +155,11 @@ class IdentifiedModel:
 
 
 
+#: the name predictor files record for this type (``learners/base.py``'s allow-list); the class lived in
+#: :mod:`identification.identify` (which re-exports it) before the split, and stored files keep loading
+IdentifiedModel.__module__ = "identification.identify"
+
+
 def relative_error_pct(pred: np.ndarray, tau: np.ndarray) -> float:
     """Relative torque error [%]: ``100 ||pred - tau||_F / ||tau||_F`` over all samples and joints.
 
