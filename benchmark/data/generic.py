@@ -175,7 +175,8 @@ def _read_csv_fast(path: Path) -> tuple[list[str], np.ndarray, np.ndarray, list[
                                              newlines_in_values=False, ignore_empty_lines=False),
             convert_options=pacsv.ConvertOptions(column_types={k: pa.float64() for k in names}, null_values=[],
                                                  strings_can_be_null=False, quoted_strings_can_be_null=False,
-                                                 include_columns=names))
+                                                 include_columns=names),
+            memory_pool=pa.system_memory_pool())  # malloc: the table's memory goes back to the system once freed
     except (pa.ArrowException, OSError, ValueError):
         return None
     n_rows = table.num_rows
