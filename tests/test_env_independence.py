@@ -21,7 +21,8 @@ REPO = Path(__file__).resolve().parents[1]
 #: ARX and ridge fits are where BLAS threads changed the digits (issue: 3.6860899546 vs ...287396), a network where
 #: torch's threads could
 ENV_SET = ['predictors={"forecast": ["persistence", "arx", "arx_inc", "cnn_tcn_inc"], '
-           '"forecast_planned": ["persistence"], "inverse_dynamics": ["arx"]}']
+           '"forecast_planned": ["persistence"], "inverse_dynamics": ["arx"]}',
+           "training.max_epochs=1", "training.epoch_windows=512", "training.max_val_windows=512"]
 #: record fields that measure time, not numbers
 TIMING = frozenset({"wall_s", "fit_s", "predict_s", "time_s"})
 
