@@ -84,6 +84,12 @@ def test_a_new_metric_rescores_without_refitting(finished, tmp_path, monkeypatch
     monkeypatch.setitem(tables.METRICS, "max_err", tables.MetricSpec(lambda m: m["max_abs_err"], "max |e| J{j} [Nm]",
                                                                      per_joint=True))
     _no_fit(monkeypatch)
+    from benchmark.stages import detection as detection_stage
+
+    def no_rescore(*a):
+        raise AssertionError("the detector was rescored for a new metric")
+
+    monkeypatch.setattr(detection_stage, "score_unit", no_rescore)  # its scores are read back
     r, _, res = _rerun(out)
     units = enumerate_units(r.cfg)
     assert r.n_cached == len(units) and r.n_failed == 0  # every unit read back, none refit
@@ -107,7 +113,7 @@ def test_a_detector_change_rescores_without_refitting(finished, tmp_path, monkey
     out = _copy(finished, tmp_path)
     ref = json.loads((out / "results.json").read_text())
     _no_fit(monkeypatch)
-    # a scoring setting: residuals are read back, nothing is predicted again
+    # a scoring setting: residuals are read back and rescored, nothing is predicted again
     r, logs, res = _rerun(out, "detection.false_alarms_per_h=5.0")
     assert r.n_cached == len(res["records"])
     assert not any("from its stored predictor" in m for m in logs)

@@ -11,6 +11,8 @@ whether it was fitted now or read back from an earlier run:
   windows. Those residuals are stored too (``units/detection/<hash>.json`` + blobs), keyed by the unit and by what
   shapes the injected clips (:func:`benchmark.stages.detection.inputs_ident`); when the detection settings or code
   change they are predicted again by the *stored* predictor (:func:`benchmark.artifacts.load_model`), never refit.
+  The scores themselves are kept too (``units/detection/scores/``, keyed by the residuals, every detection setting
+  and the detection code), so a rescore for a new metric reads them back.
 
 So neither :mod:`benchmark.metrics` nor the detector is part of a unit's key (:data:`benchmark.cache.UNIT_SOURCES`):
 adding a metric or retuning the detector reruns in seconds. A record whose files are missing or do not hash to
@@ -127,10 +129,25 @@ def score_unit(runner, unit, rec: dict) -> dict:
     if tr is not None:
         out["trace"] = tr
     if detection_applies(runner.cfg, unit):
-        from benchmark.stages import detection as detection_stage
-
-        out["detection"] = detection_stage.score_unit(runner, unit, residuals(runner, unit, rec))
+        out["detection"] = detection_scores(runner, unit, rec)
     return out
+
+
+def detection_scores(runner, unit, rec: dict) -> dict:
+    """The unit's detection scores: read back when computed before from the same residuals with the same settings
+    and detection code (so a new metric does not rescore the detector), else scored and kept."""
+    from benchmark.config import config_hash
+    from benchmark.stages import detection as detection_stage
+
+    ident = {"residuals": _residuals_ident(runner, unit), "settings": detection_stage.detection_config(runner.cfg),
+             "code": cache_mod.code_version(cache_mod.DETECTION_SOURCES), "label": runner.dataset.label}
+    path = runner.out / "units" / "detection" / "scores" / f"{config_hash(ident)}.json"
+    got = cache_mod.load_checked(path, ident, runner.log)
+    if got is not None:
+        return got
+    res = detection_stage.score_unit(runner, unit, residuals(runner, unit, rec))
+    cache_mod.save_checked(path, ident, res)
+    return res
 
 
 def score_records(runner, units: list, records: list[dict]) -> list[dict]:
