@@ -187,12 +187,14 @@ class ResidualPredictor(Predictor):
 
     def predict(self, ws: WindowSet) -> np.ndarray:
         """Joint torques at t+1 [Nm] (B, n): mean + shrunk residual."""
+        self._check_fitted()
         self._check(ws, need_tau_last=is_forecast(self.task_))
         return self.mean_prediction(ws) + self.shrink_ * self.learner_.predict(self._features(ws))
 
     def predict_std(self, ws: WindowSet) -> np.ndarray | None:
         """Predictive standard deviation [Nm] (B, n) of :meth:`predict` (GP residual; calibrated on validation,
         module docstring); None for a residual learner without one (``"rff"``)."""
+        self._check_fitted()
         self._check(ws, need_tau_last=is_forecast(self.task_))
         if not isinstance(self.learner_, SparseGP):
             return None
