@@ -31,6 +31,7 @@ from collections.abc import Iterator
 import numpy as np
 import scipy.linalg
 
+from identification.parameters import N_INERTIAL
 from identification.regressor import torque_regressor
 
 #: samples per chunk of the normal-equation passes (~40 MB of regressor for seven joints)
@@ -38,29 +39,38 @@ DEFAULT_CHUNK = 8192
 
 
 def joint_blocks(robot, layout, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, chunk: int = DEFAULT_CHUNK,
-                 extra_columns: int = 0) -> Iterator[tuple[slice, list[np.ndarray]]]:
-    """Chunks ``(sl, blocks)`` of the regressor: ``blocks[j]`` (len(sl), m_j + extra_columns) holds the columns
-    :meth:`Layout.joint_columns` ``(j)`` of joint ``j``'s rows (C-contiguous; the last ``extra_columns`` are left for
-    the caller to fill, e.g. with the torque). Values equal those of :meth:`Layout.regressor` (same functions)."""
+                 extra_columns: int = 0) -> Iterator[tuple[slice, list[tuple[np.ndarray, np.ndarray]]]]:
+    """Chunks ``(sl, blocks)`` of the regressor. ``blocks[j] = (y_j, e_j)`` hold the columns
+    :meth:`Layout.joint_columns` ``(j)`` of joint ``j``'s rows: ``y_j`` (len(sl), 10 (n - j)) the rigid-body ones (a
+    view into the kernel's output, no copy), ``e_j`` (len(sl), k [+ 1] + extra_columns) the friction columns [and the
+    rotor inertia], then ``extra_columns`` left for the caller to fill (e.g. with the torque). ``e_j`` is reused from
+    chunk to chunk: consume a chunk before asking for the next. Values equal those of :meth:`Layout.regressor`."""
     n = layout.n
-    cols = [layout.joint_columns(j) for j in range(n)]
     kinds = layout.friction.kinds
     k = len(kinds)
+    n_e = k + (1 if layout.rotor_inertia else 0) + extra_columns
+    bufs = [np.empty((min(chunk, q.shape[0]), n_e)) for _ in range(n)]
     for s in range(0, q.shape[0], chunk):
         sl = slice(s, min(s + chunk, q.shape[0]))
+        c = sl.stop - sl.start
         y = torque_regressor(robot, q[sl], qd[sl], qdd[sl])  # (c, n, 10 n)
         fric = [layout.friction._column(kind, qd[sl], layout.coulomb_eps, None) for kind in kinds]  # (c, n) each
         blocks = []
         for j in range(n):
-            a = np.empty((sl.stop - sl.start, cols[j].size + extra_columns))
-            n_rb = y.shape[2] - 10 * j
-            a[:, :n_rb] = y[:, j, 10 * j:]
-            for c in range(k):
-                a[:, n_rb + c] = fric[c][:, j]
+            e = bufs[j][:c]
+            for col in range(k):
+                e[:, col] = fric[col][:, j]
             if layout.rotor_inertia:
-                a[:, n_rb + k] = qdd[sl, j]
-            blocks.append(a)
+                e[:, k] = qdd[sl, j]
+            blocks.append((y[:, j, N_INERTIAL * j:], e))
         yield sl, blocks
+
+
+def _split(layout, j: int) -> tuple[np.ndarray, np.ndarray]:
+    """The columns of :func:`joint_blocks`' ``(y_j, e_j)`` (without the caller's extra columns)."""
+    cols = layout.joint_columns(j)
+    n_rb = layout.n_inertial - N_INERTIAL * j
+    return cols[:n_rb], cols[n_rb:]
 
 
 class NormalEquations:
@@ -126,15 +136,24 @@ def accumulate_normal(robot, layout, q: np.ndarray, qd: np.ndarray, qdd: np.ndar
                       chunk: int = DEFAULT_CHUNK) -> NormalEquations:
     """:class:`NormalEquations` of the samples (N, n): ``q`` [rad], ``qd`` [rad/s], ``qdd`` [rad/s^2], ``tau`` [Nm]."""
     n, p = layout.n, layout.p
-    idx = [np.append(layout.joint_columns(j), p) for j in range(n)]
-    sub = [np.zeros((i.size, i.size)) for i in idx]
+    parts = [_split(layout, j) for j in range(n)]
+    e_idx = [np.append(pe, p) for _, pe in parts]  # the torque after the friction columns
+    g_yy = [np.zeros((pr.size, pr.size)) for pr, _ in parts]
+    g_ye = [np.zeros((pr.size, pe.size)) for (pr, _), pe in zip(parts, e_idx)]
+    g_ee = [np.zeros((pe.size, pe.size)) for pe in e_idx]
     for sl, blocks in joint_blocks(robot, layout, q, qd, qdd, chunk, extra_columns=1):
-        for j, a in enumerate(blocks):
-            a[:, -1] = tau[sl, j]
-            sub[j] += a.T @ a
+        for j, (y, e) in enumerate(blocks):
+            e[:, -1] = tau[sl, j]
+            g_yy[j] += y.T @ y
+            g_ye[j] += y.T @ e
+            g_ee[j] += e.T @ e
     out = NormalEquations(n, p)
-    for j in range(n):
-        out.gram[j][np.ix_(idx[j], idx[j])] = sub[j]
+    for j, (pr, _) in enumerate(parts):
+        g = out.gram[j]
+        g[np.ix_(pr, pr)] = g_yy[j]
+        g[np.ix_(pr, e_idx[j])] = g_ye[j]
+        g[np.ix_(e_idx[j], pr)] = g_ye[j].T
+        g[np.ix_(e_idx[j], e_idx[j])] = g_ee[j]
     out.rows = int(q.shape[0])
     return out
 
@@ -144,11 +163,13 @@ def torque_moments(robot, layout, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
     """``[W_j^T tau_j, ||tau_j||^2]`` per joint (n, p + 1) for a torque ``tau`` (N, n) [Nm]: the torque part of
     :class:`NormalEquations` (for :meth:`NormalEquations.with_torque`), one regressor pass without the products."""
     n, p = layout.n, layout.p
-    cols = [layout.joint_columns(j) for j in range(n)]
+    parts = [_split(layout, j) for j in range(n)]
     out = np.zeros((n, p + 1))
     for sl, blocks in joint_blocks(robot, layout, q, qd, qdd, chunk):
-        for j, a in enumerate(blocks):
-            out[j, cols[j]] += tau[sl, j] @ a
+        for j, (y, e) in enumerate(blocks):
+            t = np.ascontiguousarray(tau[sl, j])
+            out[j, parts[j][0]] += t @ y
+            out[j, parts[j][1]] += t @ e
     out[:, p] = np.einsum("ij,ij->j", tau, tau)
     return out
 
@@ -157,11 +178,11 @@ def regressor_product(robot, layout, x: np.ndarray, q: np.ndarray, qd: np.ndarra
                       chunk: int = DEFAULT_CHUNK) -> np.ndarray:
     """``W x`` (N, n) [Nm] for a full parameter vector ``x`` (p,) (unclamped friction columns), chunk by chunk."""
     n = layout.n
-    cols = [layout.joint_columns(j) for j in range(n)]
+    parts = [_split(layout, j) for j in range(n)]
     out = np.empty((q.shape[0], n))
     for sl, blocks in joint_blocks(robot, layout, q, qd, qdd, chunk):
-        for j, a in enumerate(blocks):
-            out[sl, j] = a @ x[cols[j]]
+        for j, (y, e) in enumerate(blocks):
+            out[sl, j] = y @ x[parts[j][0]] + e @ x[parts[j][1]]
     return out
 
 
