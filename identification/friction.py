@@ -265,14 +265,25 @@ def fit_stribeck(qd: np.ndarray, residual: np.ndarray, coulomb_eps: float = DEFA
         hi = np.array([np.inf, np.inf, vmax, np.inf, np.inf])
         x0 = np.clip(x0, lo + 1e-9, np.minimum(hi, 1e12) - 1e-9)
 
-        # stribeck_torque(v, x) - r with |v| and sgn(v) computed once (the same operations, so the same numbers)
-        v = np.ascontiguousarray(v)
+        # stribeck_torque(v, x) - r with |v| and sgn(v) computed once and the rest in place (the same operations in
+        # the same order, so the same numbers, with fewer passes over the samples)
+        v, r = np.ascontiguousarray(v), np.ascontiguousarray(r)
         av, sg = np.abs(v), smooth_sign(v, coulomb_eps)
 
         def res(x: np.ndarray, v: np.ndarray = v, r: np.ndarray = r, av: np.ndarray = av, sg: np.ndarray = sg
                 ) -> np.ndarray:
             fc, fs, vs, fv, fo = x
-            return (fc + (fs - fc) * np.exp(-((av / vs) ** 2))) * sg + fv * v + fo - r
+            e = av / vs
+            np.square(e, out=e)
+            np.negative(e, out=e)
+            np.exp(e, out=e)
+            e *= fs - fc
+            e += fc
+            e *= sg
+            e += fv * v
+            e += fo
+            e -= r
+            return e
 
         out[j] = scipy.optimize.least_squares(res, x0, bounds=(lo, hi), x_scale="jac").x
     return out

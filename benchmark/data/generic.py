@@ -182,7 +182,7 @@ def _read_csv_fast(path: Path) -> tuple[list[str], np.ndarray, np.ndarray, list[
     n_rows = table.num_rows
     if n_rows == 0 or table.num_columns != len(names):
         return None
-    data = np.empty((n_rows, len(names)))
+    data = np.empty((n_rows, len(names)), order="F")  # column by column: contiguous writes
     for c in range(len(names)):
         col = table.column(c)
         if col.null_count:
