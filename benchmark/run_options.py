@@ -16,7 +16,7 @@ import socket
 import tempfile
 from pathlib import Path
 
-from benchmark.config import ConfigError
+from benchmark.errors import ConfigError
 
 #: seconds a Ray address gets to accept a TCP connection
 CONNECT_TIMEOUT_S = 1.5
@@ -58,10 +58,17 @@ def _host_port(address: str) -> tuple[str, int]:
         raise ConfigError(f"--ray-address {address!r}: expected host:port, 'auto' or ray://host:port") from None
 
 
+def ray_available() -> bool:
+    """Is Ray importable (the optional ``[ray]`` extra)?"""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def check_ray(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
     """Ray installed; a non-empty ``address`` reachable within ``timeout_s`` ('' starts a local instance)."""
-    from benchmark.executors import ray_available
-
     if not ray_available():
         raise ConfigError("--executor ray: Ray is not installed (pip install -e '.[ray]')")
     if not address:
@@ -85,7 +92,7 @@ def check_ray(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
 
 def check_workers(workers: int | None, executor: str, ray_address: str, log=print) -> int | None:
     """``--workers`` >= 1, capped at the CPUs where it sets processes or CPUs of this machine; returns it."""
-    from benchmark.executors import available_cpus
+    from learners.training import available_cpus
 
     if workers is None:
         return None
