@@ -59,12 +59,10 @@ def _host_port(address: str) -> tuple[str, int]:
 
 
 def ray_available() -> bool:
-    """Is Ray importable (the optional ``[ray]`` extra)?"""
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Is Ray installed (the optional ``[ray]`` extra)? Found, not imported: importing it alone takes a second."""
+    from importlib.util import find_spec
+
+    return find_spec("ray") is not None
 
 
 def check_ray(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
