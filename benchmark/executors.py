@@ -38,6 +38,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cache
 
+from benchmark.run_options import ray_available  # noqa: F401 (re-exported; the one definition)
 from learners.training import available_cpus  # noqa: F401 (re-exported; the one definition)
 
 EXECUTORS = ("serial", "local", "ray")
@@ -363,12 +364,6 @@ def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | Non
 
 
 # --- ray -----------------------------------------------------------------------------------------------------------
-def ray_available() -> bool:
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None = None, num_cpus: int | None = None,
