@@ -152,13 +152,19 @@ def row_verdict(row: dict) -> dict:
                                                             or c["mean"] - b["mean"] < MIN_REL_MARGIN * b["mean"])]
     others = sorted((c["mean"], f) for f, c in cells.items() if f != best)
     if reach:
-        text = (f"tie: {COLUMNS[best]} ({b['predictor']}) {b['mean']:.2f} Nm within the spread of "
+        text = (f"tie: {COLUMNS[best]} ({b['predictor']}) {b['mean']:.2f} Nm within the spread (or "
+                f"{100 * MIN_REL_MARGIN:g} %) of "
                 + ", ".join(f"{COLUMNS[f]} ({cells[f]['predictor']}) {cells[f]['mean']:.2f}" for f in reach))
         return {"winner": None, "ties": [best] + reach, "text": text}
     nxt = others[0] if others else None
-    text = f"{COLUMNS[best]} ({b['predictor']}) {b['mean']:.2f} Nm" + (
-        f", {100 * (1 - b['mean'] / nxt[0]):.1f} % below the next family ({COLUMNS[nxt[1]]} {nxt[0]:.2f}), beyond "
-        "the spread" if nxt else ", the only family with a converged row")
+    if nxt is None:
+        return {"winner": best, "ties": [], "text": f"{COLUMNS[best]} ({b['predictor']}) {b['mean']:.2f} Nm, the "
+                "only family with a converged row"}
+    total = spread(b) + spread(cells[nxt[1]])
+    how = (f"beyond the spread ({total:.2f} Nm)" if total > 0 else
+           f"no spread measured (one seed, one test set): a margin of >= {100 * MIN_REL_MARGIN:g} % only")
+    text = (f"{COLUMNS[best]} ({b['predictor']}) {b['mean']:.2f} Nm, {100 * (1 - b['mean'] / nxt[0]):.1f} % below "
+            f"the next family ({COLUMNS[nxt[1]]} {nxt[0]:.2f}), {how}")
     return {"winner": best, "ties": [], "text": text}
 
 
@@ -239,7 +245,7 @@ def to_markdown(result: dict) -> str:
             lines.append(f"**Verdict, {REGIME_LABELS.get(regime, regime)} ({kind}).** {vs[0]}")
             lines += [f"- {v}" for v in vs[1:]]
             lines.append("")
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n"
 
 
 def write(result: dict, stem: Path) -> list[Path]:
