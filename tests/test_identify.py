@@ -40,22 +40,11 @@ def fourier_trajectory(robot, n_samples: int = 2000, period: float = 10.0, harmo
 
 
 def true_robot():
-    """CURA6 with parameters off the nominal ones (masses +-15 %, COM shifted), still physical."""
-    nominal = cura6()
-    rng = np.random.default_rng(11)
-    links = []
-    for j in range(nominal.n):
-        inertia = nominal.model.inertias[j + 1]
-        links.append((inertia.mass * rng.uniform(0.85, 1.15), np.asarray(inertia.lever) + rng.normal(0, 0.01, 3),
-                      np.asarray(inertia.inertia) * rng.uniform(0.8, 1.2)))
-    model = nominal.model.copy()
-    import pinocchio as pin
+    """CURA6 with parameters off the nominal ones, still physical: the one perturbation of the project
+    (:func:`identification.identify.perturbed_robot`: masses +-15 %, COM +-2 cm, inertias +-25 %)."""
+    from identification.identify import perturbed_robot
 
-    for j, (m, c, i_c) in enumerate(links):
-        model.inertias[j + 1] = pin.Inertia(m, c, i_c)
-    from dataclasses import replace
-
-    return replace(nominal, model=model, name="cura6_true")
+    return perturbed_robot(cura6(), seed=11)
 
 
 def simulate(robot, q, qd, qdd, seed: int = 5, noise: np.ndarray = NOISE) -> np.ndarray:
