@@ -141,14 +141,17 @@ def acceleration_of(clip: Clip, filter: str = "zero_phase", cutoff_hz: float = 2
     return qdd, f"{filter} Butterworth order {FILTER_ORDER} at {cutoff_hz:g} Hz + difference"
 
 
-def samples_of(clips: Sequence[Clip], filter: str = "zero_phase", cutoff_hz: float = 2.0) -> Samples:
+def samples_of(clips: Sequence[Clip], filter: str = "zero_phase", cutoff_hz: float = 2.0,
+               references: bool = True) -> Samples:
     """Acceleration per clip (:func:`acceleration_of`), then all clips concatenated; reference torques
-    (``extra["tau_<name>"]``) are kept where every clip has them."""
+    (``extra["tau_<name>"]``) are kept where every clip has them (none with ``references=False``: identification
+    samples, whose references nothing scores, at 56 MB per million samples of seven joints)."""
     if not clips:
         raise IdentifyError("no clips given")
     accs = [acceleration_of(c, filter, cutoff_hz) for c in clips]
     refs = {}
     names = {k for k, v in clips[0].extra.items() if k.startswith(REFERENCE_PREFIX) and np.ndim(v) == 2}
+    names = names if references else set()
     for k in sorted(names):
         if all(k in c.extra and np.shape(c.extra[k]) == np.shape(c.tau) for c in clips):
             refs[k] = np.concatenate([c.extra[k] for c in clips])
@@ -219,10 +222,9 @@ def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tup
             out["moving"] = errors(pred, val.tau, mask)
         return out
 
-    prior_train = prior_torque(robot, train.q, train.qd, train.qdd)
+    prior_rms = np.sqrt(np.mean((prior_torque(robot, train.q, train.qd, train.qdd) - train.tau) ** 2, axis=0))
     res["models"][PRIOR_LABEL] = entry(prior_torque(robot, val.q, val.qd, val.qdd), method="prior",
-                                       friction="urdf", train_rms=np.sqrt(np.mean((prior_train - train.tau) ** 2,
-                                                                                  axis=0)).tolist())
+                                       friction="urdf", train_rms=prior_rms.tolist())
     models = {}
     cache = SampleCache()  # the variants share the normal equations of the training samples
     for label, method, fric in variants:
@@ -389,7 +391,7 @@ def run_command(args: argparse.Namespace, log: Callable[[str], object] = print) 
             "filtered)")
         return clip
 
-    train = samples_of([load(p) for p in args.train], args.filter, cutoff)
+    train = samples_of([load(p) for p in args.train], args.filter, cutoff, references=False)
     val = samples_of([load(p) for p in args.validate], args.filter, cutoff)
     for note in robot.notes:
         log(f"{args.urdf}: {note}")

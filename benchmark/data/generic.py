@@ -142,6 +142,16 @@ def _refuse_non_numeric_columns(file: str, names: Sequence[str], rows: np.ndarra
                                 f"rows (row {ds[0].row}: {ds[0].value}); {FLOAT_COLUMNS_HINT}", ds)
 
 
+def _count_lines(path: Path, block: int = 1 << 24) -> int:
+    """Lines of a file: its newline characters, plus one for a last line without one."""
+    count, last = 0, b"\n"
+    with open(path, "rb") as fh:
+        while buf := fh.read(block):
+            count += buf.count(b"\n")
+            last = buf[-1:]
+    return count + (last != b"\n")
+
+
 def _read_csv_fast(path: Path) -> tuple[list[str], np.ndarray, np.ndarray, list[Defect]] | None:
     """:func:`read_csv_rows` of a clean file (header on line 1, then only well-formed rows of finite or infinite
     numbers) with ``pyarrow.csv``, ~50x faster than the row-by-row parser; None for any other file, which the
@@ -167,8 +177,13 @@ def _read_csv_fast(path: Path) -> tuple[list[str], np.ndarray, np.ndarray, list[
     names = [s.strip() for s in line.strip().split(",")]
     if all(_is_number(s) for s in names) or not all(names) or len(set(names)) != len(names):
         return None  # the row parser raises the documented error
-    try:
-        table = pacsv.read_csv(
+    n_rows = _count_lines(path) - 1
+    if n_rows < 1:
+        return None
+    data = np.empty((n_rows, len(names)), order="F")  # filled column by column, batch by batch
+    r = 0
+    try:  # streamed: only one batch (~1 MB of text) besides ``data`` is held at a time
+        reader = pacsv.open_csv(
             path,
             read_options=pacsv.ReadOptions(skip_rows=1, column_names=names),
             parse_options=pacsv.ParseOptions(delimiter=",", quote_char=False, double_quote=False, escape_char=False,
