@@ -10,7 +10,8 @@ measured torques ``tau``, every estimator of :mod:`identification.identify` need
     ``sum_j w_j^2 ||W_j x - tau_j||^2 = sum_j w_j^2 [x; -1]^T G_j [x; -1]``.
 
 :func:`accumulate_normal` builds the regressor chunk by chunk (``chunk`` samples at a time, never the whole
-``N x n x p`` array) and adds each chunk's products. Only the structurally non-zero columns of each joint's rows
+``N x n x p`` array) and adds each chunk's products (BLAS ``syrk``/``gemm`` on views of the compiled kernel's output,
+no copies). Only the structurally non-zero columns of each joint's rows
 enter the product: the rigid-body rows are upper block-triangular (joint ``j``'s torque depends on bodies
 ``j..n`` only, :mod:`identification.regressor`), and the friction and rotor-inertia columns of joint ``j`` are zero
 in the rows of every other joint (:meth:`Layout.joint_columns`), which makes the products about 4-5x cheaper than on

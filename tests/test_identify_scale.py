@@ -224,3 +224,29 @@ def test_vectorised_time_and_continuity_checks_agree_with_the_loop(monkeypatch):
     bad_t[500] += 5.0
     got = check_time(bad_t, rows, "f", max_gap=1.0)
     assert [d.row for d in got] == [102, 502]
+
+
+def test_stribeck_fit_residual_equals_the_curve_bit_for_bit(monkeypatch):
+    """``fit_stribeck``'s in-place residual is ``stribeck_torque(v, x) - r`` exactly (so the fit is unchanged)."""
+    import scipy.optimize
+
+    from identification import friction as fr
+
+    rng = np.random.default_rng(4)
+    qd = rng.uniform(-2.0, 2.0, (3000, 2))
+    curve = np.array([[1.0, 1.5, 0.1, 0.5, 0.05], [0.5, 0.9, 0.2, 0.3, -0.1]])
+    resid = fr.stribeck_torque(qd, curve) + 0.05 * rng.standard_normal(qd.shape)
+    checked = []
+    real = scipy.optimize.least_squares
+
+    def spy(fun, x0, **kw):
+        v, r = fun.__defaults__[:2]
+        for x in (x0, x0 * 1.3 + 0.01, np.array([0.7, 2.0, 0.05, 0.1, -0.2])):
+            want = fr.stribeck_torque(v[:, None], x[None, :])[:, 0] - r
+            assert np.array_equal(fun(x), want)
+        checked.append(True)
+        return real(fun, x0, **kw)
+
+    monkeypatch.setattr(fr.scipy.optimize, "least_squares", spy)
+    out = fr.fit_stribeck(qd, resid)
+    assert len(checked) == 2 and np.allclose(out, curve, rtol=0.2, atol=0.05)
