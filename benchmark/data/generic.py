@@ -191,20 +191,20 @@ def _read_csv_fast(path: Path) -> tuple[list[str], np.ndarray, np.ndarray, list[
             convert_options=pacsv.ConvertOptions(column_types={k: pa.float64() for k in names}, null_values=[],
                                                  strings_can_be_null=False, quoted_strings_can_be_null=False,
                                                  include_columns=names),
-            memory_pool=pa.system_memory_pool())  # malloc: the table's memory goes back to the system once freed
+            memory_pool=pa.system_memory_pool())
+        for batch in reader:
+            k = batch.num_rows
+            if batch.num_columns != len(names) or r + k > n_rows:
+                return None
+            for c in range(len(names)):
+                col = batch.column(c)
+                if col.null_count:
+                    return None
+                data[r:r + k, c] = col.to_numpy(zero_copy_only=False)
+            r += k
     except (pa.ArrowException, OSError, ValueError):
         return None
-    n_rows = table.num_rows
-    if n_rows == 0 or table.num_columns != len(names):
-        return None
-    data = np.empty((n_rows, len(names)), order="F")  # column by column: contiguous writes
-    for c in range(len(names)):
-        col = table.column(c)
-        if col.null_count:
-            return None
-        data[:, c] = col.to_numpy()
-    del table
-    if np.isnan(data).any():
+    if r != n_rows or np.isnan(data).any():
         return None
     return names, data, np.arange(2, n_rows + 2, dtype=np.int64), []
 
