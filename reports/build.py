@@ -439,10 +439,10 @@ def _headline_pages(res: dict, label: str) -> list[plt.Figure]:
     flow.new_page()
     if h.columns:
         flow.heading("Σ MAE per split and task (rows: family, then name)", 10)
-        typeset.draw(flow, hl.headline_table(h))
+        typeset.draw(flow, hl.headline_table(h, sections=True))
         flow.space(4)
-        flow.heading("Verdict: the winner's Σ MAE ± spread and its margins against persistence, ARX and the best "
-                     "classical model [Nm]; tie = within the spreads", 10)
+        flow.heading("Verdict: winner Σ MAE ± spread, margins against persistence, ARX, best classical [Nm]; "
+                     "tie = within the spreads", 10)
         lines = hl.verdicts(h)
         size = verdict_size(lines, flow.width)
         if any(len(wrap_text(ln, flow.width, size, "sans-serif")) > 1 for ln in lines):
@@ -485,7 +485,7 @@ def _motion_pages(res: dict, label: str) -> list[plt.Figure]:
     flow = PageFlow(f"Moving and resting samples: Σ MAE [Nm] — {label}", footer=label)
     agg = main_aggregate(res)
     for task in ordered(list(agg["task"]) if len(agg) else [], list(tables_mod.TASK_LABELS)):
-        table = paper_tables.motion_table(res, task)
+        table = paper_tables.motion_table(res, task, sections=True)
         if table is None:
             continue
         flow.heading(task_label(task), 9.5)
@@ -770,15 +770,43 @@ def build(out_dir: Path, check_layout: bool = False,
     return out_dir / "benchmark.pdf"
 
 
+def write_headline(out_dir: Path, dest: Path) -> Path:
+    """The headline pages alone (the figure, the table and the verdict) of a finished run: a PDF of both pages, or
+    the figure as a PNG / SVG when ``dest`` ends so."""
+    out_dir, dest = Path(out_dir), Path(dest)
+    res = json.loads((out_dir / "results.json").read_text())
+    pages = _headline_pages(res, data_label(res))
+    if dest.suffix.lower() in (".png", ".svg"):
+        pages[0].savefig(dest, dpi=150)
+    else:
+        with PdfPages(dest) as pdf:
+            for fig in pages:
+                pdf.savefig(fig)
+    for fig in pages:
+        plt.close(fig)
+    return dest
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m reports.build [OUT_DIR]``: rebuild the PDFs and the HTML page of a finished run."""
-    argv = sys.argv[1:] if argv is None else argv
-    out = Path(argv[0]) if argv else Path(__file__).resolve().parent / "out"
+    """``python -m reports.build [OUT_DIR] [--headline FILE]``: rebuild the PDFs and the HTML page of a finished
+    run, or (``--headline``) only its headline pages."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m reports.build", description=__doc__.split("\n\n")[0])
+    ap.add_argument("out", nargs="?", default=str(Path(__file__).resolve().parent / "out"),
+                    help="a finished run's output folder (results.json and tables/)")
+    ap.add_argument("--headline", metavar="FILE", help="write only the headline pages to FILE (.pdf; .png/.svg: "
+                    "the figure)")
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    out = Path(args.out)
     if not (out / "results.json").is_file():
         print(f"reports.build: {out / 'results.json'} not found (a finished run's output folder is expected)",
               file=sys.stderr)
         return 2
     t0 = time.perf_counter()
+    if args.headline:
+        print(write_headline(out, Path(args.headline)))
+        return 0
     pdf = build(out)
     print(f"{pdf}\n{out / 'appendix.pdf'}\n{out / 'report.html'}\n({time.perf_counter() - t0:.1f} s)")
     return 0

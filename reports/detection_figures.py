@@ -76,7 +76,7 @@ def roc_figure(split: str, task: str, td: dict, sd: dict, det: dict) -> plt.Figu
     ax.set_xlabel("false alarms per hour, measured on contact-free test samples", fontsize=8)
     fig.text(0.01, 0.005, f"ROC points with the alarm on for more than {MAX_ALARM_TIME_PCT:g} % of the contact-free "
              "time are left out (merged events undercount there).", fontsize=7, va="bottom")
-    ax.set_ylabel("contacts detected [%] (best at ≤ x; dots: sweep points)")
+    ax.set_ylabel(fit_text("contacts detected [%] (best at ≤ x; dots: sweep points)", 3.0, 9), fontsize=9)
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)

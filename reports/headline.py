@@ -4,11 +4,11 @@ One data model (:class:`Headline`) feeds the headline figure (:mod:`reports.figu
 compact table of the PDF and of the HTML page (:func:`headline_table`) and the verdict lines (:func:`verdicts`).
 
 Families (:func:`family_of`, the one place that assigns them): a predictor class's own ``family`` tag when it has
-one, else the predictor's name: baselines (persistence, ARX), classical (identified rigid-body models and their
-friction / persistence variants), semi-parametric / hybrid (physics plus a learned residual, kernel models) and
-networks. Rows are ordered by family, then by name. Only converged rows (status ``ok``) with the task's default
-acceleration filter are ranked; "a tie" means within the spread over seeds (or folds): neither mean lies beyond
-the other's mean plus / minus its spread.
+one, else the predictor's name, else its class tags (``is_network``, ``needs_robot``): baselines (persistence,
+ARX), classical (identified rigid-body models and their friction / persistence variants), semi-parametric / hybrid
+(physics plus a learned residual, kernel models) and networks. Rows are ordered by family, then by name. Only
+converged rows (status ``ok``) with the task's default acceleration filter are ranked; "a tie" means within the
+spread over seeds (or folds): neither mean lies beyond the other's mean plus / minus its spread.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def _class_family(base: str) -> str | None:
 
 def family_of(predictor: str) -> str:
     """The family of a predictor name (``arx_inc``, ``tcn [zero-phase]`` ...): its class's ``family`` tag, else
-    by name; :data:`OTHER` for a name no rule knows."""
+    by name, else by its class tags; :data:`OTHER` for a name nothing knows."""
     base = _base_name(predictor)
     fam = _class_family(base)
     if fam is not None:
@@ -178,7 +178,7 @@ def _margin(name: str, w: Point, ref: tuple[str, Point] | None, what: str, pct: 
     d = w.mean - rp.mean
     rel = f" ({100.0 * d / rp.mean:+.0f} %)" if pct and rp.mean else ""
     tie = " tie" if not beyond(w, rp) and not beyond(rp, w) else ""
-    label = rn if what == "ARX" or what == rn else f"{what} {rn}"
+    label = rn if what == "ARX" or what == rn else f"{rn} ({what})"
     return f"vs {label} {d:+.2f}{rel}{tie}"
 
 
@@ -199,7 +199,7 @@ def verdicts(h: Headline, short: bool = False) -> list[str]:
         parts = [f"{name} {w.mean:.2f} ± {w.spread:.2f}"]
         for what, names in (("persistence", ["persistence"]),
                             ("ARX", [n for n in c if _base_name(n) == "arx"]),
-                            ("classical", [n for n in c if family_of(n) == CLASSICAL])):
+                            ("best classical", [n for n in c if family_of(n) == CLASSICAL])):
             m = _margin(name, w, _best_of(c, names), what, not short)
             if m:
                 parts.append(m)
@@ -225,18 +225,26 @@ def _fmt(p: Point) -> str:
     return txt + (tables_mod.NOT_CONVERGED_MARK if p.status == "not_converged" else "")
 
 
-def headline_table(h: Headline) -> Table:
-    """Σ MAE (mean ± spread) per predictor (rows: family, name) and split x task (columns, headed by the split
-    titles); the best converged value of each column bold; references (noise floor, the paper) last."""
+def headline_table(h: Headline, sections: bool = False) -> Table:
+    """Σ MAE (mean ± spread) per predictor (rows: family, then name) and split x task (columns, headed by the split
+    titles); the best converged value of each column bold; references (noise floor, the paper) last.
+
+    ``sections``: the families as group headings across the table (the PDF), else as a first column (a sortable
+    HTML table)."""
     splits = list(dict.fromkeys(s for s, _ in h.columns))
-    header = [[("", 1), ("", 1)] + [(h.titles[s], sum(1 for c in h.columns if c[0] == s)) for s in splits],
-              [("family", 1), ("predictor", 1)] + [(R.task_head(t), 1) for _, t in h.columns]]
+    lead = [] if sections else [("family", 1)]
+    header = [[("", 1)] * len(lead) + [("", 1)] + [(h.titles[s], sum(1 for c in h.columns if c[0] == s))
+                                                     for s in splits],
+              lead + [("predictor", 1)] + [(R.task_head(t), 1) for _, t in h.columns]]
     rows: list[list[Cell]] = []
     kinds: list[str] = []
     last = None
     for name in h.names:
         fam = family_of(name)
-        row = [Cell(fam, align="left", color=FAMILY_COLORS[fam], show=fam != last), Cell(name, align="left")]
+        if sections and fam != last:
+            rows.append([Cell(fam, align="left", color=FAMILY_COLORS[fam])])
+            kinds.append("section")
+        row = ([] if sections else [Cell(fam, align="left", color=FAMILY_COLORS[fam])]) + [Cell(name, align="left")]
         last = fam
         for col in h.columns:
             p = h.points[name].get(col)
@@ -248,13 +256,13 @@ def headline_table(h: Headline) -> Table:
                             if p.status == "not_converged" else None))
         rows.append(row)
         kinds.append("data")
+    ref = [] if sections else [Cell("reference", align="left")]
     if h.noise_floor:
-        rows.append([Cell("reference", align="left"), Cell("noise floor (measured vs noise-free τ)", align="left")]
+        rows.append(ref + [Cell("noise floor (measured vs noise-free τ)", align="left")]
                     + [Cell(f"{h.noise_floor[s]:.2f}" if s in h.noise_floor else "") for s, _ in h.columns])
         kinds.append("reference")
     if h.paper:
-        rows.append([Cell("reference", align="left", show=not h.noise_floor),
-                     Cell(f"CNN-TCN, paper ({R.PAPER_LABEL})", align="left")]
+        rows.append(ref + [Cell(f"CNN-TCN, paper ({R.PAPER_LABEL})", align="left")]
                     + [Cell(f"{h.paper[s]:.2f}" if s in h.paper and t == "forecast" else "") for s, t in h.columns])
         kinds.append("reference")
     notes = ["Σ MAE [Nm] = sum over joints of the per-joint MAE, mean ± spread over seeds (folds where the run has "
@@ -268,4 +276,4 @@ def headline_table(h: Headline) -> Table:
         notes.append(f"The paper's row is its published CNN-TCN on the {R.PAPER_LABEL}: a reference, not a result.")
     if any(t == "forecast_planned" for _, t in h.columns):
         notes.append("forecast (planned): every predictor also sees the planned q, qd, qdd at t+1.")
-    return Table(header=header, rows=rows, kinds=kinds, notes=notes, repeat=2, sortable=True)
+    return Table(header=header, rows=rows, kinds=kinds, notes=notes, repeat=len(lead) + 1, sortable=not sections)

@@ -160,8 +160,9 @@ def paper_form(res: dict, agg: pd.DataFrame, split: str, task: str = "forecast")
     return Table(header=header, rows=rows, kinds=kinds, notes=notes, repeat=2)
 
 
-def motion_table(res: dict, task: str) -> Table | None:
-    """Σ MAE of every predictor on all, moving and resting test samples, per split (columns), for one task."""
+def motion_table(res: dict, task: str, sections: bool = False) -> Table | None:
+    """Σ MAE of every predictor on all, moving and resting test samples, per split (columns), for one task.
+    ``sections``: families as group headings (the PDF), else as a first column (sortable HTML)."""
     subsets = {s: R.main_aggregate(res, s) for s in ("all", "moving", "resting")}
     agg = subsets["all"]
     if agg.empty or not (agg["task"] == task).any():
@@ -172,8 +173,9 @@ def motion_table(res: dict, task: str) -> Table | None:
     present = [k for k in ("all", "moving", "resting") if not subsets[k].empty]
     if present == ["all"]:
         return None
-    header = [[("", 1), ("", 1)] + [(R.split_label(s, res), len(present)) for s in splits],
-              [("family", 1), ("predictor", 1)] + [(k, 1) for _ in splits for k in present]]
+    lead = [] if sections else [("family", 1)]
+    header = [[("", 1)] * len(lead) + [("", 1)] + [(R.split_label(s, res), len(present)) for s in splits],
+              lead + [("predictor", 1)] + [(k, 1) for _ in splits for k in present]]
     names: dict[str, dict[tuple[str, str], tuple[float, float, str]]] = {}
     for k in present:
         a = subsets[k]
@@ -189,10 +191,13 @@ def motion_table(res: dict, task: str) -> Table | None:
         for key, (v, _s, st) in names[name].items():
             if st == "ok" and math.isfinite(v):
                 best[key] = min(best.get(key, math.inf), v)
-    rows, last = [], None
+    rows, kinds, last = [], [], None
     for name in order:
         fam = hl.family_of(name)
-        row = [Cell(fam, align="left", color=hl.FAMILY_COLORS[fam], show=fam != last), Cell(name, align="left")]
+        if sections and fam != last:
+            rows.append([Cell(fam, align="left", color=hl.FAMILY_COLORS[fam])])
+            kinds.append("section")
+        row = ([] if sections else [Cell(fam, align="left", color=hl.FAMILY_COLORS[fam])]) + [Cell(name, align="left")]
         last = fam
         for s in splits:
             for k in present:
@@ -205,9 +210,10 @@ def motion_table(res: dict, task: str) -> Table | None:
                                 and abs(v - best.get((s, k), math.nan)) < 1e-12,
                                 color="#9a5200" if st == "not_converged" else None))
         rows.append(row)
+        kinds.append("data")
     notes = ["Σ MAE [Nm] over joints, mean over seeds, on all test samples and on the moving / resting ones "
              "(benchmark/data/motion.py). Bold: the best converged value of the column (default filter)."]
-    return Table(header=header, rows=rows, notes=notes, repeat=2, sortable=True)
+    return Table(header=header, rows=rows, kinds=kinds, notes=notes, repeat=len(lead) + 1, sortable=not sections)
 
 
 def best_from_csv(df: pd.DataFrame) -> dict[str, int]:

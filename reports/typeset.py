@@ -45,7 +45,8 @@ class Cell:
 @dataclass
 class Table:
     """``header``: rows of (text, column span); the last header row has one cell per column. ``kinds``: per body
-    row, "data" or "reference" (grey, italic, never sorted). ``notes``: footnotes under the table."""
+    row, "data", "reference" (grey, italic, never sorted) or "section" (one cell, a group heading set across the
+    table). ``notes``: footnotes under the table."""
 
     header: list[list[tuple[str, int]]]
     rows: list[list[Cell]]
@@ -94,8 +95,8 @@ def _stack(text: str) -> str:
 
 
 def _col_align(table: Table, c: int) -> str:
-    for row in table.rows:
-        if c < len(row) and row[c].text:
+    for i, row in enumerate(table.rows):
+        if table.kind(i) != "section" and c < len(row) and row[c].text:
             return row[c].align
     return "right"
 
@@ -103,7 +104,9 @@ def _col_align(table: Table, c: int) -> str:
 def _widths(table: Table, size: float, stacked: bool) -> list[float]:
     n = table.ncol
     w = [0.0] * n
-    for row in table.rows:
+    for i, row in enumerate(table.rows):
+        if table.kind(i) == "section":
+            continue
         for c, cell in enumerate(row[:n]):
             text = _stack(cell.text) if stacked else cell.text
             for line in text.split("\n"):
@@ -112,7 +115,7 @@ def _widths(table: Table, size: float, stacked: bool) -> list[float]:
     for c, (text, _span) in enumerate(last[:n]):
         words = [width(x, size, "bold") for x in text.split()] or [0.0]
         w[c] = max(w[c], max(words))
-        if width(text, size, "bold") <= max(w[c], 70.0):  # short heads stay on one line
+        if width(text, size, "bold") <= max(w[c], 40.0):  # short heads stay on one line
             w[c] = max(w[c], width(text, size, "bold"))
     for hrow in table.header[:-1]:
         c = 0
@@ -228,10 +231,15 @@ def _draw_part(flow, table: Table, cols: list[int], w: list[float], size: float,
             flow.ensure(head_h + h + (line_h if label else 0))
             draw_header()
             first = False
-        elif flow.y - h < MARGIN_BOTTOM:
+        elif flow.y - h * (2 if table.kind(i) == "section" else 1) < MARGIN_BOTTOM:
             flow.new_page()
             draw_header()
         kind = table.kind(i)
+        if kind == "section":
+            if row and row[0].text:
+                _text(flow, MARGIN_X, flow.y - 1.0, row[0].text, size, weight="bold", color=row[0].color or "black")
+            flow.y -= h
+            continue
         if i % 2 == 1 and kind == "data":
             flow.fig.add_artist(Rectangle((MARGIN_X / flow.w_pt, (flow.y - h + 0.2 * size) / flow.h_pt),
                                           total / flow.w_pt, h / flow.h_pt, transform=flow.fig.transFigure,
@@ -287,6 +295,11 @@ def to_html(table: Table, table_id: str = "") -> str:
     out.append("</thead><tbody>")
     for i, row in enumerate(table.rows):
         kind = table.kind(i)
+        if kind == "section":
+            color = f' style="color:{row[0].color}"' if row and row[0].color else ""
+            out.append(f'<tr class="section"><th colspan="{table.ncol}" class="txt"{color}>'
+                       f"{html.escape(row[0].text if row else '')}</th></tr>")
+            continue
         out.append(f'<tr class="{kind}">')
         for cell in row:
             classes = ["num" if cell.align != "left" else "txt"]

@@ -260,7 +260,7 @@ def test_verdict_one_line_per_split_and_task(report):
     ok = sel[sel["status"] == "ok"].sort_values("sum_mae")
     win, lmi = ok.iloc[0], ok[ok["predictor"] == "rigid_body_lmi"].iloc[0]
     assert first.startswith(f"III: Low-speed, multi-load, forecast: {win['predictor']} {win['sum_mae']:.2f} ± ")
-    assert f"vs classical rigid_body_lmi {win['sum_mae'] - lmi['sum_mae']:+.2f}" in first
+    assert f"vs rigid_body_lmi (best classical) {win['sum_mae'] - lmi['sum_mae']:+.2f}" in first
     assert "1 not converged" in first and "1 FAILED" in first  # mc_lstm (lowest error) and cnn_tcn
     page = " ".join(report["texts"]["benchmark.pdf"][1])
     assert sum(page.count(ln) for ln in lines) == len(lines)
@@ -331,9 +331,9 @@ def _six(rng, k):
 def test_typeset_numbers_right_aligned_and_wide_tables_split():
     flow = build_mod.PageFlow("A wide typeset table", footer="SIMULATED data (CURA6 twin)")
     flow.new_page()
-    header = [[("name", 1)] + [(f"metric {c} [Nm]", 1) for c in range(30)]]
+    header = [[("name", 1)] + [(f"metric {c} [Nm]", 1) for c in range(26)]]
     rows = [[typeset.Cell(f"row {r}", align="left")] + [typeset.Cell(f"{r * c:.3f} ± 0.001", bold=(r == c))
-                                                         for c in range(30)] for r in range(45)]
+                                                         for c in range(26)] for r in range(40)]
     typeset.draw(flow, typeset.Table(header=header, rows=rows))
     texts = [t for f in flow.pages for t in f.findobj(Text) if t.get_visible() and t.get_text().strip()]
     assert len(flow.pages) > 1 and any(t.get_text().startswith("part 2 of") for t in texts)
@@ -406,6 +406,15 @@ def test_measured_data_is_labelled_measured(tmp_path):
     assert "MEASURED data (ur10e)" in text and "SIMULATED" not in text
 
 
+def test_headline_command_writes_the_headline_pages(report, tmp_path):
+    pdf = tmp_path / "headline.pdf"
+    assert build_mod.main([str(report["out"]), "--headline", str(pdf)]) == 0
+    assert pdf.read_bytes()[:5] == b"%PDF-"
+    if shutil.which("pdfinfo"):
+        info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True, check=True).stdout
+        assert re.search(r"^Pages:\s+2$", info, re.M), info  # the figure, the table and the verdict
+
+
 def test_rebuild_command_needs_a_finished_run(tmp_path, capsys):
     assert build_mod.main([str(tmp_path)]) == 2
     assert "results.json not found" in capsys.readouterr().err
@@ -413,9 +422,9 @@ def test_rebuild_command_needs_a_finished_run(tmp_path, capsys):
 
 def test_long_text_continues_and_wide_tables_split():
     flow = build_mod.PageFlow("A page with too much text", footer="SIMULATED data (CURA6 twin)")
-    flow.text("\n".join(f"line {k} " + "word " * 60 for k in range(120)), 9)
-    header = [f"column {c} [unit]" for c in range(60)]
-    rows = [[f"{r * c:.3f} ± 0.001" for c in range(60)] for r in range(80)]
+    flow.text("\n".join(f"line {k} " + "word " * 60 for k in range(60)), 9)
+    header = [f"column {c} [unit]" for c in range(40)]
+    rows = [[f"{r * c:.3f} ± 0.001" for c in range(40)] for r in range(40)]
     flow.table(build_mod.Grid(header=header, rows=rows, repeat=1))
     assert len(flow.pages) > 4
     titles = [" ".join(_page_texts(f)) for f in flow.pages]
