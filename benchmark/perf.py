@@ -318,7 +318,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.only in (None, "regressor"):
         regressor_section(args.samples, args.repeats)
     if args.only in (None, "identification"):
-        identification_section(args.id_samples)
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):  # as every command runs (benchmark.cli.blas_pinned)
+            identification_section(args.id_samples)
     if args.only in (None, "learners"):
         learners_section()
     if args.only == "executors":
