@@ -42,19 +42,21 @@ REGISTRY: dict[str, tuple[type[Predictor], dict[str, Any], tuple[str, ...], str]
     "mc_lstm": (McLSTMPredictor, {}, ALL, "multi-channel LSTM after ref. [14]"),
     "cnn_lstm": (CNNLSTMPredictor, {}, ALL, "CNN-LSTM after ref. [14]"),
     "tcn": (TCNPredictor, {}, ALL, "TCN, kernel 3, dilations 1,2,4,8"),
-    "cnn_tcn": (CNNTCNPredictor, {}, ALL, "CNN-TCN (paper Fig. 4); inverse dynamics: sin q, cos q as inputs, no "
-                "linear skip (learners.train)"),
+    "cnn_tcn": (CNNTCNPredictor, {}, ALL, "CNN-TCN (paper Fig. 4)"),
     "cnn_tcn_paper": (CNNTCNPredictor, {"inputs": "raw", "linear_skip": False}, ALL,
                       "CNN-TCN, the bare paper architecture: the window as it is, no linear skip path"),
+    "cnn_tcn_trig": (CNNTCNPredictor, {"inputs": "auto", "linear_skip": "auto"}, ALL,
+                     "CNN-TCN; inverse dynamics: sin q, cos q of every step as inputs and no linear skip path "
+                     "(forecast: as cnn_tcn)"),
     "cnn_tcn_opt": (JointwiseCNNTCNPredictor, {}, ALL, "CNN-TCN, optimised input (paper Sec. V.B, Table II)"),
     "cnn_tcn_rf": (CNNTCNPredictor, {"conv_kernel": 2, "kernel_size": 2, "dilations": (1, 2, 4)}, ALL,
                    "CNN-TCN with its receptive field fitted to a 16-step window (kernels 2, dilations 1,2,4: "
                    "16 steps; the paper's sees 63): trains in sequence mode"),
     "hybrid": (HybridPredictor, {}, ALL, "rigid_body_lmi + CNN-TCN on its residual"),
-    "gp_residual": (ResidualPredictor, {"mean": "physics", "residual": "gp"}, ALL,
+    "gp_residual": (ResidualPredictor, {"mean": "physics", "residual": "gp", "features": "physics"}, ALL,
                     "cubic_friction + sparse GP (SGPR, ARD RBF) on its residual, shrunk on validation; forecast: "
                     "classical_persistence + GP"),
-    "rff_residual": (ResidualPredictor, {"mean": "physics", "residual": "rff"}, ALL,
+    "rff_residual": (ResidualPredictor, {"mean": "physics", "residual": "rff", "features": "physics"}, ALL,
                      "cubic_friction + random-Fourier-features ridge on its residual, shrunk on validation"),
     "gp": (ResidualPredictor, {"mean": "none", "residual": "gp"}, ALL,
            "sparse GP (SGPR, ARD RBF) on the torque (forecast: on the increment over persistence)"),

@@ -111,7 +111,8 @@ def test_rff_residual_and_gp_without_mean(robot, tmp_path) -> None:
     (train, _), (val, _), (test, _) = (_data(robot, 700, 1), _data(robot, 200, 2), _data(robot, 200, 3))
     phys = make("rigid_body_ols", friction="none", robot=robot).fit(train)
     err_phys = np.abs(phys.predict(test) - test.y).mean()
-    rff = make("rff_residual", robot=robot, method="ols", friction="none", n_features=300).fit(train, val)
+    rff = make("rff_residual", robot=robot, method="ols", friction="none", n_features=300, features="state")
+    rff.fit(train, val)
     assert np.abs(rff.predict(test) - test.y).mean() < 0.5 * err_phys
     assert rff.predict_std(test) is None  # no predictive std for the ridge
     rff.save(tmp_path / "rff.pt")
@@ -131,7 +132,7 @@ def test_forecast_mean_and_features(robot, task: str) -> None:
     p = make("rff_residual", robot=robot, method="ols", friction="none", n_features=100).fit(train)
     cp = make("classical_persistence", method="ols", friction="none", robot=robot).fit(train)
     assert np.allclose(p.mean_prediction(test), cp.predict(test))  # the mean of a forecast is classical persistence
-    bare = make("rff_residual", mean="none", n_features=100).fit(train)
+    bare = make("rff_residual", mean="none", features="state", n_features=100).fit(train)
     assert np.array_equal(bare.mean_prediction(test), test.tau_last)  # without physics: persistence
     phys = make("rff_residual", robot=robot, method="ols", friction="none", n_features=100, features="physics")
     assert phys.fit(train).predict(test).shape == test.y.shape
