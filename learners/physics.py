@@ -14,9 +14,11 @@ They read kinematics from the window only, so they see exactly the information s
 * :class:`ClassicalPersistencePredictor`: classical + residual persistence, forecast tasks only,
   ``tau(t+1) = tau(t) + cls(last) - cls(prev)``: the model error is assumed to persist one step, only the modelled
   change is added (planned: the change from ``t`` to ``t+1``; causal: the last observed change, carried forward).
-* :class:`HybridPredictor`: identified physics + a CNN-TCN trained on its residual, ``tau(t+1) = cls + net(x)``;
+* :class:`HybridPredictor`: identified physics + a CNN-TCN trained on its residual, ``tau(t+1) = cls + s net(x)``;
   with ``target="increment"`` (forecast tasks) the network learns the residual of classical + residual
-  persistence instead.
+  persistence instead. ``s`` (per joint, in [0, 1]) shrinks the residual towards zero where it does not help on
+  the validation windows (:func:`fit_shrinkage`; ``shrink=False``: ``s = 1``), so the hybrid does not lose to its
+  physics on validation. The kernel residuals of :mod:`learners.semiparametric` shrink the same way.
 
 Identification samples are the training windows' target instants ``(k_next, y)`` (each window contributes its own
 ``t+1``, so no sample is counted twice in windows of consecutive ``t``); ``max_samples`` takes a fixed random subset.
@@ -31,6 +33,8 @@ import numpy as np
 
 from learners.base import Predictor
 from learners.tcn import CNNTCNPredictor
+from learners.train import DEFAULT_TRAINING
+from learners.training import Training
 from learners.windows import FORECAST_TASKS, WindowSet, kinematics_rows
 
 
@@ -64,6 +68,8 @@ def identify_from_windows(robot, train: WindowSet, method: str, friction: str, i
 
 class _PhysicsMixin:
     """Shared fitting of the identified model; needs ``robot, method, friction, identify_kwargs, max_samples``."""
+
+    needs_robot = True
 
     def _identify(self, train: WindowSet) -> None:
         self.robot_ = _robot(self.robot)
@@ -144,13 +150,19 @@ class HybridPredictor(_PhysicsMixin, CNNTCNPredictor):
     :class:`learners.tcn.CNNTCNPredictor`. The physics model is identified on the training windows only."""
 
     def __init__(self, *, method: str = "lmi", friction: str = "viscous_coulomb", robot=None,
-                 identify_kwargs: dict | None = None, max_samples: int | None = None, **kwargs) -> None:
-        super().__init__(**kwargs)
+                 identify_kwargs: dict | None = None, max_samples: int | None = None, conv_channels: int = 64,
+                 conv_kernel: int = 3, channels: int = 64, kernel_size: int = 3, dilations=(1, 2, 4, 8),
+                 dropout: float = 0.2, target: str = "absolute", inputs: str = "raw", linear_skip: bool = True,
+                 fast: bool = True, seed: int = 0, training: Training = DEFAULT_TRAINING, shrink: bool = True) -> None:
+        super().__init__(conv_channels=conv_channels, conv_kernel=conv_kernel, channels=channels,
+                         kernel_size=kernel_size, dilations=dilations, dropout=dropout, target=target,
+                         inputs=inputs, linear_skip=linear_skip, fast=fast, seed=seed, training=training)
         self.method = method
         self.friction = friction
         self.robot = robot
         self.identify_kwargs = identify_kwargs
         self.max_samples = max_samples
+        self.shrink = shrink
 
     def _fit_offset_model(self, train: WindowSet) -> None:
         self._identify(train)
@@ -160,10 +172,52 @@ class HybridPredictor(_PhysicsMixin, CNNTCNPredictor):
             return self.cls_persistence(ws)
         return self.cls_target(ws)
 
+    def fit(self, train: WindowSet, val: WindowSet | None = None) -> HybridPredictor:
+        """Identify, train the network on the residual, then shrink the residual per joint on ``val`` (else on
+        the last ``training.val_fraction`` of ``train``, the block the network validated on), see
+        :func:`fit_shrinkage`."""
+        super().fit(train, val)
+        if val is None:
+            n_val = max(1, int(round(len(train) * self.training.val_fraction)))
+            val = _tail(train, n_val)
+        r = np.asarray(val.y, dtype=np.float64) - self._offset(val)
+        g = self.y_scaler_.inverse(self.predict_standardised(val))
+        self.shrink_ = fit_shrinkage(r, g) if self.shrink else np.ones(self.n_joints_)
+        return self
+
+    def predict(self, ws: WindowSet) -> np.ndarray:
+        """Joint torques at t+1 [Nm], ``(B, n)``: physics + shrunk network residual."""
+        z = self.predict_standardised(ws)
+        return self._offset(ws) + self.shrink_ * self.y_scaler_.inverse(z)
+
     def _get_state(self) -> dict[str, Any]:
-        return {**super()._get_state(), "model_": self.model_, "robot_": self.robot_}
+        return {**super()._get_state(), "model_": self.model_, "robot_": self.robot_, "shrink_": self.shrink_}
 
     def _set_state(self, state: dict[str, Any]) -> None:
         super()._set_state(state)
         self.model_ = state["model_"]
         self.robot_ = state["robot_"]
+        self.shrink_ = np.asarray(state.get("shrink_", np.ones(self.n_joints_)), dtype=np.float64)
+
+
+def _tail(ws: WindowSet, n: int) -> WindowSet:
+    """The last ``n`` windows of ``ws``."""
+    def cut(a):
+        return None if a is None else a[len(ws) - n:]
+
+    return WindowSet(x=ws.x[len(ws) - n:], y=ws.y[len(ws) - n:], k_next=ws.k_next[len(ws) - n:], task=ws.task,
+                     tau_last=cut(ws.tau_last), clip_id=cut(ws.clip_id), moving=cut(ws.moving))
+
+
+def fit_shrinkage(residual: np.ndarray, learned: np.ndarray) -> np.ndarray:
+    """Per-column scale ``s = clip(<r, g> / <g, g>, 0, 1)`` of a learned residual ``g`` towards zero, fitted by
+    least squares to the observed residual ``r`` (both (N, n), on validation windows): ``s = 0`` where ``g`` does
+    not point along ``r``, never above 1. With ``s`` in [0, 1] chosen this way the validation MSE of ``mean + s g``
+    is at most the mean's (``s = 0`` is a candidate), so on validation a hybrid never loses to its physics."""
+    r = np.asarray(residual, dtype=np.float64)
+    g = np.asarray(learned, dtype=np.float64)
+    if r.shape != g.shape or r.ndim != 2:
+        raise ValueError(f"fit_shrinkage: residual {r.shape} and learned {g.shape} must be the same (N, n)")
+    gg = (g * g).sum(axis=0)
+    s = np.where(gg > 0, (r * g).sum(axis=0) / np.where(gg > 0, gg, 1.0), 0.0)
+    return np.clip(s, 0.0, 1.0)
