@@ -160,6 +160,7 @@ def identify(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndar
                 acc = acc0.with_torque(torque_moments(robot, layout, q, qd, qdd, tau_s, chunk))
             else:
                 acc = accumulate(robot, layout, q, qd, qdd, tau_s, chunk)
+            del tau_s  # not held through the next curve fit
             res = METHODS[method](acc, base, n, **kw)
 
     info = dict(res.get("info", {}))
