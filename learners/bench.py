@@ -33,6 +33,7 @@ from learners.registry import make
 from learners.sequence import SLICE_TARGETS
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor, parameter_report
 from learners.train import available_cpus, configure_threads
+from learners.training import Training
 from learners.windows import WindowSet
 
 
@@ -267,7 +268,7 @@ def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> di
     # --- single-window latency on one core ----------------------------------------------------------------------
     torch.set_num_threads(1)
     ws = _windows(1024)
-    pred = CNNTCNPredictor(max_epochs=1, progress=False, n_threads=1).fit(ws)
+    pred = CNNTCNPredictor(training=Training(max_epochs=1, progress=False, n_threads=1)).fit(ws)
     module = pred.module_.eval()
     x1 = ws.x[:1]
     xt = torch.from_numpy(((x1 - pred.x_scaler_.mean) / pred.x_scaler_.std).astype(np.float32)

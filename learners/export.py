@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from learners.tcn import JointwiseTCNNet, TCNNet
-from learners.train import NetworkPredictor, SkipNet
+from learners.train import NetworkPredictor, SkipNet, TrigInput
 
 
 class _NumpyConv:
@@ -115,6 +115,10 @@ class NumpyTCN:
         self.increment = predictor.target == "increment"
         if type(predictor)._offset is not NetworkPredictor._offset:
             raise ValueError(f"{type(predictor).__name__} adds a model-based offset; NumPy export not supported")
+        self.trig = None
+        if isinstance(module, TrigInput):  # sin q, cos q appended to the standardised window
+            self.trig = (module.n, module.q_mean.numpy().ravel(), module.q_std.numpy().ravel())
+            module = module.inner
         self.skip = None
         if isinstance(module, SkipNet):  # the linear skip path: (F W, n) weights on the channels-first window
             w = module.skip.weight.detach() * (1.0 if module.mask is None else module.mask)
@@ -136,6 +140,10 @@ class NumpyTCN:
     def standardised_one(self, x: np.ndarray) -> np.ndarray:
         """Network output (standardised units) ``(n,)`` for one raw window ``(W, F)``."""
         z = (np.asarray(x, dtype=np.float32) - self.x_mean) * self.x_inv_std
+        if self.trig is not None:
+            n, q_mean, q_std = self.trig
+            q = z[:, :n] * q_std + q_mean
+            z = np.concatenate([z, np.sin(q), np.cos(q)], axis=1)
         if len(self.nets) == 1:
             out = self.nets[0][0](z)
         else:

@@ -18,7 +18,8 @@ import torch
 from torch import nn
 
 from learners.tcn import CausalConv1d
-from learners.train import NetworkPredictor
+from learners.train import DEFAULT_TRAINING, NetworkPredictor
+from learners.training import Training
 
 
 class LSTMNet(nn.Module):
@@ -70,10 +71,17 @@ class McLSTMNet(nn.Module):
 class LSTMPredictor(NetworkPredictor):
     """Plain LSTM (``layers`` x ``hidden``), Linear to n torques."""
 
-    def __init__(self, *, hidden: int = 64, layers: int = 2, **kwargs) -> None:
-        super().__init__(**kwargs)
+    def __init__(self, *, hidden: int = 64, layers: int = 2, target: str = "absolute", inputs: str = "raw",
+                 linear_skip: bool | str = True, fast: bool = True, seed: int = 0,
+                 training: Training = DEFAULT_TRAINING) -> None:
         self.hidden = hidden
         self.layers = layers
+        self.target = target
+        self.inputs = inputs
+        self.linear_skip = linear_skip
+        self.fast = fast
+        self.seed = seed
+        self.training = training
 
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
         return LSTMNet(n_features, n_joints, self.hidden, self.layers)
@@ -82,10 +90,17 @@ class LSTMPredictor(NetworkPredictor):
 class McLSTMPredictor(NetworkPredictor):
     """Multi-channel LSTM after ref. [14]: one LSTM (``hidden`` units) per joint, dense head (``dense`` units)."""
 
-    def __init__(self, *, hidden: int = 32, dense: int = 64, **kwargs) -> None:
-        super().__init__(**kwargs)
+    def __init__(self, *, hidden: int = 32, dense: int = 64, target: str = "absolute", inputs: str = "raw",
+                 linear_skip: bool | str = True, fast: bool = True, seed: int = 0,
+                 training: Training = DEFAULT_TRAINING) -> None:
         self.hidden = hidden
         self.dense = dense
+        self.target = target
+        self.inputs = inputs
+        self.linear_skip = linear_skip
+        self.fast = fast
+        self.seed = seed
+        self.training = training
 
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
         return McLSTMNet(n_joints, n_features // n_joints, self.hidden, self.dense)
@@ -95,12 +110,18 @@ class CNNLSTMPredictor(NetworkPredictor):
     """CNN-LSTM after ref. [14]: causal Conv1d(F -> ``conv_channels``, ``conv_kernel``) + ReLU, LSTM, Linear."""
 
     def __init__(self, *, conv_channels: int = 64, conv_kernel: int = 3, hidden: int = 64, layers: int = 1,
-                 **kwargs) -> None:
-        super().__init__(**kwargs)
+                 target: str = "absolute", inputs: str = "raw", linear_skip: bool | str = True, fast: bool = True,
+                 seed: int = 0, training: Training = DEFAULT_TRAINING) -> None:
         self.conv_channels = conv_channels
         self.conv_kernel = conv_kernel
         self.hidden = hidden
         self.layers = layers
+        self.target = target
+        self.inputs = inputs
+        self.linear_skip = linear_skip
+        self.fast = fast
+        self.seed = seed
+        self.training = training
 
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
         return LSTMNet(n_features, n_joints, self.hidden, self.layers, self.conv_channels, self.conv_kernel)

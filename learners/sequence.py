@@ -33,9 +33,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from learners.training import TRAIN_MODES  # noqa: F401 (re-exported)
 from learners.windows import WindowSet
 
-TRAIN_MODES = ("auto", "window", "sequence")
 #: targets per slice in sequence mode (a batch of 512 targets is 4 slices)
 SLICE_TARGETS = 128
 
@@ -43,6 +43,7 @@ SLICE_TARGETS = 128
 def receptive_field(module: nn.Module) -> int | None:
     """Input steps one output depends on, for a causal convolutional network (through a skip wrapper); None
     for networks without a finite one (recurrent) or without a sequence evaluation."""
+    module = getattr(module, "inner", module)  # through an input feature map (learners.train.TrigInput)
     net = getattr(module, "net", module)
     rf = getattr(net, "receptive_field", None)
     if rf is None or not hasattr(net, "forward_sequence"):
@@ -131,6 +132,8 @@ def make_slices(ws: WindowSet, x_scaler, target_std: np.ndarray, keep: np.ndarra
 def sequence_output(module: nn.Module, x: torch.Tensor, context: int) -> torch.Tensor:
     """Predictions at the target steps of slices ``x`` (S, F, context + L) -> (S, n, L): the network's
     sequence output (and the skip path as a ``W``-tap convolution) after the ``context`` leading steps."""
+    if hasattr(module, "features") and hasattr(module, "inner"):  # an input feature map (per step: causal)
+        return sequence_output(module.inner, module.features(x), context)
     net = getattr(module, "net", None)
     if net is None:
         return module.forward_sequence(x)[..., context:]

@@ -29,7 +29,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from learners.train import NetworkPredictor
+from learners.train import DEFAULT_TRAINING, NetworkPredictor
+from learners.training import Training
 
 
 class CausalConv1d(nn.Conv1d):
@@ -185,16 +186,23 @@ def count_parameters(module: nn.Module) -> int:
 class TCNPredictor(NetworkPredictor):
     """TCN: causal dilated residual blocks (kernel 3, dilations 1,2,4,8, dropout 0.2, ReLU), Linear to n torques.
 
-    ``channels``: width of every block. Training options: see :class:`learners.train.NetworkPredictor`.
+    ``channels``: width of every block. ``target``, ``linear_skip``, ``fast``, ``seed``, ``training``: see
+    :class:`learners.train.NetworkPredictor`.
     """
 
     def __init__(self, *, channels: int = 64, kernel_size: int = 3, dilations: Sequence[int] = (1, 2, 4, 8),
-                 dropout: float = 0.2, **kwargs) -> None:
-        super().__init__(**kwargs)
+                 dropout: float = 0.2, target: str = "absolute", inputs: str = "raw", linear_skip: bool | str = True,
+                 fast: bool = True, seed: int = 0, training: Training = DEFAULT_TRAINING) -> None:
         self.channels = channels
         self.kernel_size = kernel_size
-        self.dilations = tuple(dilations)
+        self.dilations = dilations
         self.dropout = dropout
+        self.target = target
+        self.inputs = inputs
+        self.linear_skip = linear_skip
+        self.fast = fast
+        self.seed = seed
+        self.training = training
 
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
         return TCNNet(n_features, n_joints, self.channels, self.kernel_size, self.dilations, self.dropout,
@@ -205,14 +213,21 @@ class CNNTCNPredictor(NetworkPredictor):
     """CNN-TCN as the paper's Fig. 4: causal Conv1d(F -> 64, kernel 3) + ReLU, the TCN, Linear to n torques."""
 
     def __init__(self, *, conv_channels: int = 64, conv_kernel: int = 3, channels: int = 64, kernel_size: int = 3,
-                 dilations: Sequence[int] = (1, 2, 4, 8), dropout: float = 0.2, **kwargs) -> None:
-        super().__init__(**kwargs)
+                 dilations: Sequence[int] = (1, 2, 4, 8), dropout: float = 0.2, target: str = "absolute",
+                 inputs: str = "raw", linear_skip: bool | str = True, fast: bool = True, seed: int = 0,
+                 training: Training = DEFAULT_TRAINING) -> None:
         self.conv_channels = conv_channels
         self.conv_kernel = conv_kernel
         self.channels = channels
         self.kernel_size = kernel_size
-        self.dilations = tuple(dilations)
+        self.dilations = dilations
         self.dropout = dropout
+        self.target = target
+        self.inputs = inputs
+        self.linear_skip = linear_skip
+        self.fast = fast
+        self.seed = seed
+        self.training = training
 
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
         return TCNNet(n_features, n_joints, self.channels, self.kernel_size, self.dilations, self.dropout,
@@ -228,14 +243,21 @@ class JointwiseCNNTCNPredictor(NetworkPredictor):
     """
 
     def __init__(self, *, conv_channels: int = 32, conv_kernel: int = 2, channels: int = 32, kernel_size: int = 2,
-                 dilations: Sequence[int] = (1, 2, 4), dropout: float = 0.2, **kwargs) -> None:
-        super().__init__(**kwargs)
+                 dilations: Sequence[int] = (1, 2, 4), dropout: float = 0.2, target: str = "absolute",
+                 inputs: str = "raw", linear_skip: bool | str = True, fast: bool = True, seed: int = 0,
+                 training: Training = DEFAULT_TRAINING) -> None:
         self.conv_channels = conv_channels
         self.conv_kernel = conv_kernel
         self.channels = channels
         self.kernel_size = kernel_size
-        self.dilations = tuple(dilations)
+        self.dilations = dilations
         self.dropout = dropout
+        self.target = target
+        self.inputs = inputs
+        self.linear_skip = linear_skip
+        self.fast = fast
+        self.seed = seed
+        self.training = training
 
     def _skip_mask(self, n_features: int, n_joints: int, window: int) -> torch.Tensor:
         """Output ``i``'s skip path sees joints ``i..n`` only, as its network (the optimised input)."""

@@ -9,9 +9,11 @@
 * Learning-rate schedule ``lr_schedule="plateau"`` (default): halve the rate when the validation loss has not
   improved for ``max(1, patience // 3)`` epochs, floor ``lr / 64``; ``"none"`` keeps it constant.
 * ``max_train_windows``: a fixed random subset (by ``seed``) of the training windows, for quick budgets.
+* Settings: one :class:`learners.training.Training` (the ``training`` hyperparameter of every network).
 * Fixed seeds: ``seed`` sets the weight initialisation, batch order and dropout; on CPU the results are
-  deterministic for a given thread count.
-* Threads: ``torch.set_num_threads(n_threads)``, by default the CPUs this process may use (sched_getaffinity).
+  deterministic for a given thread count. Seeds and threads are scoped to ``fit``
+  (:func:`learners.training.fit_scope`: torch's global random state forked and seeded, BLAS and torch threads
+  limited to ``n_threads``, by default the CPUs this process may use; all restored afterwards).
 * Progress bar (tqdm, stderr): epoch, train/validation loss, learning rate, elapsed time.
 
 Targets: ``target="absolute"`` learns ``tau(t+1)``; ``target="increment"`` (forecast task only) learns
@@ -21,7 +23,6 @@ Targets: ``target="absolute"`` learns ``tau(t+1)``; ``target="increment"`` (fore
 from __future__ import annotations
 
 import copy
-import os
 import sys
 import time
 from typing import Any
@@ -39,20 +40,18 @@ from learners.convergence import (
     TrainingFailed,
     TrainingReport,
 )
-from learners.sequence import TRAIN_MODES, Slices, make_slices, receptive_field, sequence_output
+from learners.sequence import Slices, make_slices, receptive_field, sequence_output
+from learners.training import (  # noqa: F401 (DEVICES, LR_SCHEDULES, TRAIN_MODES re-exported)
+    DEVICES,
+    LR_SCHEDULES,
+    TRAIN_MODES,
+    Training,
+    available_cpus,
+    fit_scope,
+)
 from learners.windows import WindowSet, is_forecast
 
 TARGETS = ("absolute", "increment")
-LR_SCHEDULES = ("plateau", "onecycle", "none")
-DEVICES = ("cpu", "cuda", "auto")
-
-
-def available_cpus() -> int:
-    """CPUs this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def configure_threads(n_threads: int | None = None) -> int:
@@ -188,21 +187,63 @@ class SkipNet(nn.Module):
         return self.gate * self.net.forward_plain(x) + self.linear(x)
 
 
+INPUTS = ("auto", "raw", "trig")
+
+
+class TrigInput(nn.Module):
+    """Appends ``sin q`` and ``cos q`` of every joint at every step to the standardised window: ``(B, F, T) ->
+    (B, F + 2 n, T)``, the new channels after the ``F`` given ones (signal-major, as :mod:`learners.windows`).
+
+    ``q`` is the first ``n`` channels, un-standardised with the training scaler (``q_mean``, ``q_std`` [rad],
+    buffers saved with the weights). Per step and elementwise, so causal, with the receptive field of ``inner``:
+    gravity and the configuration-dependent inertia are trigonometric in ``q``, which a network of ReLUs on ``q``
+    alone approximates only piecewise linearly."""
+
+    def __init__(self, inner: nn.Module, n_joints: int, q_mean: np.ndarray, q_std: np.ndarray) -> None:
+        super().__init__()
+        self.inner = inner
+        self.n = int(n_joints)
+        self.register_buffer("q_mean", torch.as_tensor(np.asarray(q_mean, dtype=np.float32)).reshape(1, -1, 1))
+        self.register_buffer("q_std", torch.as_tensor(np.asarray(q_std, dtype=np.float32)).reshape(1, -1, 1))
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        q = x[:, :self.n] * self.q_std + self.q_mean
+        return torch.cat([x, torch.sin(q), torch.cos(q)], dim=1)
+
+    @property
+    def receptive_field(self) -> int | None:
+        return getattr(getattr(self.inner, "net", self.inner), "receptive_field", None)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.inner(self.features(x))
+
+    def forward_plain(self, x: torch.Tensor) -> torch.Tensor:
+        return self.inner.forward_plain(self.features(x))
+
+
 def init_skip(skip: SkipNet, xt: torch.Tensor, yt: torch.Tensor, xv: torch.Tensor | None, yv: torch.Tensor | None,
-              max_rows: int = 65536, seed: int = 0) -> float:
+              max_rows: int = 65536, seed: int = 0, features=None) -> float:
     """Set the skip path to the ridge solution on (a fixed subset of) the training windows, the weight chosen on
-    the validation windows; returns the chosen weight."""
+    the validation windows; returns the chosen weight. ``features``: a map applied to the selected windows first
+    (the :class:`TrigInput` in front of the skip network)."""
     from learners.linear import solve_ridge
+
+    def rows(x: torch.Tensor, idx: torch.Tensor) -> np.ndarray:
+        sel = x.index_select(0, idx)
+        if features is not None:
+            with torch.no_grad():
+                sel = features(sel)
+        return sel.flatten(1).double().numpy()
 
     g = torch.Generator().manual_seed(seed)
     idx = torch.randperm(xt.shape[0], generator=g)[:max_rows]
-    z = xt.index_select(0, idx).flatten(1).double().numpy()
+    z = rows(xt, idx)
     y = yt.index_select(0, idx).double().numpy()
     if xv is None:
         zv, yv_ = z, y
     else:
         vi = torch.randperm(xv.shape[0], generator=g)[:max_rows]
-        zv, yv_ = xv.index_select(0, vi).flatten(1).double().numpy(), yv.index_select(0, vi).double().numpy()
+        zv, yv_ = rows(xv, vi), yv.index_select(0, vi).double().numpy()
     one = np.ones((z.shape[0], 1))
     z1, zv1 = np.concatenate([z, one], 1), np.concatenate([zv, np.ones((zv.shape[0], 1))], 1)
     n_out = y.shape[1]
@@ -323,60 +364,31 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
     return report.finish()
 
 
+#: the training settings a network predictor gets by default
+DEFAULT_TRAINING = Training()
+
+
 class NetworkPredictor(Predictor):
     """Base of the neural predictors: standardisation, targets, training loop, save/load.
 
-    Training hyperparameters (all keyword arguments): ``target`` ("absolute" | "increment"), ``lr`` (Adam),
-    ``batch_size``, ``max_epochs``, ``patience`` and ``min_rel_improvement`` (the convergence criterion of
-    :mod:`learners.convergence`), ``lr_schedule`` ("plateau" | "onecycle" | "none"), ``device`` ("cpu" default,
-    "cuda", or "auto": cuda when available; CPU results are deterministic), ``linear_skip`` (default True: a linear
-    path over the whole window added to the network's output and initialised at the ridge (ARX) solution, see
-    :class:`SkipNet`; False gives the bare architecture of the paper),
-    ``weight_decay``, ``max_train_windows`` (a fixed random subset; None: all), ``epoch_windows`` (windows drawn
-    afresh each epoch from the training set; None: all), ``val_fraction`` (when no ``val`` is given), ``seed``,
-    ``n_threads`` (None: all available CPUs), ``progress`` (tqdm bar), ``fast`` (use the pruned last-step
-    evaluation where the network has one; same results as the plain evaluation), ``train_mode`` ("auto" default:
-    sequence mode where it is the same model, see :mod:`learners.sequence`, else "window"; "sequence" refuses a
-    network whose receptive field exceeds the window or that has none).
+    Every subclass lists its hyperparameters in its own keyword-only ``__init__`` (no ``**kwargs``), which only
+    stores them: its architecture, and the parameters common to every network:
+
+    * ``target``: ``"absolute"`` or ``"increment"`` (``tau(t+1) - tau(t)``, forecast tasks only);
+    * ``inputs``: ``"raw"`` (default: the window as it is), ``"trig"`` (``sin q``, ``cos q`` of every step
+      appended, :class:`TrigInput`) or ``"auto"`` (``"trig"`` in inverse dynamics, ``"raw"`` in the forecasts);
+    * ``linear_skip`` (default True): a linear path over the whole window (after ``inputs``) added to the network's
+      output and initialised at the ridge solution (ARX on the raw window), see :class:`SkipNet`; False gives the
+      bare architecture of the paper; ``"auto"``: in the forecasts only;
+    * ``fast``: the pruned last-step evaluation where the network has one (same results as the plain evaluation);
+    * ``seed``: weight initialisation, batch order, dropout and the ``max_train_windows`` subset;
+    * ``training``: a :class:`learners.training.Training` (budget, optimiser, convergence criterion, threads,
+      device, progress bar).
+
     Subclasses implement ``_build_module(n_features, n_joints) -> nn.Module`` taking ``(B, F, W)``.
     """
 
-    def __init__(self, *, target: str = "absolute", lr: float = 1e-3, batch_size: int = 512, max_epochs: int = 100,
-                 patience: int = DEFAULT_PATIENCE, lr_schedule: str = "plateau", weight_decay: float = 0.0,
-                 max_train_windows: int | None = None, val_fraction: float = 0.2, seed: int = 0,
-                 n_threads: int | None = None, progress: bool = True, fast: bool = True,
-                 epoch_windows: int | None = None, min_rel_improvement: float = DEFAULT_MIN_REL_IMPROVEMENT,
-                 device: str = "cpu", linear_skip: bool = True, train_mode: str = "auto") -> None:
-        self.target = target
-        self.lr = lr
-        self.batch_size = batch_size
-        self.max_epochs = max_epochs
-        self.patience = patience
-        self.lr_schedule = lr_schedule
-        self.weight_decay = weight_decay
-        self.max_train_windows = max_train_windows
-        self.val_fraction = val_fraction
-        self.seed = seed
-        self.n_threads = n_threads
-        self.progress = progress
-        self.fast = fast
-        self.epoch_windows = epoch_windows
-        self.min_rel_improvement = min_rel_improvement
-        self.device = device
-        self.linear_skip = linear_skip
-        self.train_mode = train_mode
-
-    @classmethod
-    def _param_names(cls) -> list[str]:
-        import inspect
-
-        names: list[str] = []
-        for klass in cls.__mro__:
-            if "__init__" in vars(klass) and issubclass(klass, NetworkPredictor):
-                for p in inspect.signature(klass.__init__).parameters.values():
-                    if p.name != "self" and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) and p.name not in names:
-                        names.append(p.name)
-        return names
+    is_network = True
 
     # --- hooks -------------------------------------------------------------------------------------------------
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:  # pragma: no cover - abstract
@@ -386,11 +398,30 @@ class NetworkPredictor(Predictor):
         """Which input features the skip path of each output may use (None: all)."""
         return None
 
+    def _trig(self) -> bool:
+        """Are ``sin q, cos q`` network inputs (:class:`TrigInput`)? ``inputs="auto"``: in inverse dynamics."""
+        if self.inputs not in INPUTS:
+            raise ValueError(f"{type(self).__name__}: inputs must be one of {INPUTS}, got {self.inputs!r}")
+        return self.inputs == "trig" or (self.inputs == "auto" and self.task_ == "inverse_dynamics")
+
+    def _skip(self) -> bool:
+        """Is there a linear skip path? ``linear_skip="auto"``: in the forecast tasks, where the torque history
+        makes the linear (ARX) fit the right start; not in inverse dynamics, where that fit is a weak linear model
+        of a function trigonometric in ``q`` (UR10e: ARX 36-42 Nm against the rigid body's 10-11.5)."""
+        if self.linear_skip not in (True, False, "auto"):
+            raise ValueError(f"{type(self).__name__}: linear_skip must be True, False or 'auto', got "
+                             f"{self.linear_skip!r}")
+        return self.linear_skip is True or (self.linear_skip == "auto" and is_forecast(self.task_))
+
     def _module(self, n_features: int, n_joints: int) -> nn.Module:
-        net = self._build_module(n_features, n_joints)
-        if not self.linear_skip:
-            return net
-        return SkipNet(net, n_features, self.window_, n_joints, self._skip_mask(n_features, n_joints, self.window_))
+        trig = self._trig()
+        f = n_features + (2 * n_joints if trig else 0)
+        net = self._build_module(f, n_joints)
+        if self._skip():
+            net = SkipNet(net, f, self.window_, n_joints, self._skip_mask(f, n_joints, self.window_))
+        if trig:
+            net = TrigInput(net, n_joints, self.x_scaler_.mean[:n_joints], self.x_scaler_.std[:n_joints])
+        return net
 
     def _needs_tau_last(self, task: str) -> bool:
         return self.target == "increment"
@@ -404,29 +435,37 @@ class NetworkPredictor(Predictor):
     def _fit_offset_model(self, train: WindowSet) -> None:
         """Hook for predictors whose offset is itself fitted (the hybrid)."""
 
+    def _training(self) -> Training:
+        tr = self.training
+        if not isinstance(tr, Training):
+            raise ValueError(f"{type(self).__name__}: training must be a learners.training.Training, got "
+                             f"{type(tr).__name__} (learners.registry.make maps flat settings onto one)")
+        return tr
+
     def _resolve_train_mode(self, subset: bool) -> str:
         """"window" or "sequence" for the built module (:mod:`learners.sequence`); ``subset``: only some training
         windows are used (``max_train_windows``), where slices of whole runs would mostly compute unused steps."""
-        if self.train_mode not in TRAIN_MODES:
-            raise ValueError(f"{type(self).__name__}: train_mode must be one of {TRAIN_MODES}, "
-                             f"got {self.train_mode!r}")
-        if self.train_mode == "window":
+        mode = self._training().train_mode
+        if mode == "window":
             return "window"
         rf = receptive_field(self.module_)
         exact = rf is not None and rf <= self.window_
-        if self.train_mode == "sequence" and not exact:
+        if mode == "sequence" and not exact:
             why = ("it has no finite receptive field (recurrent)" if rf is None else
                    f"its receptive field of {rf} steps exceeds the window of {self.window_}: a pass over a slice "
                    f"would see beyond the window, a longer-context model")
             raise ValueError(f"{type(self).__name__}: train_mode='sequence' needs a causal convolutional network "
                              f"that sees only its window, but {why}; use train_mode='window'"
                              + (f" or a window of at least {rf}" if rf is not None else ""))
-        if self.train_mode == "auto" and (not exact or subset):
+        if mode == "auto" and (not exact or subset):
             return "window"
         return "sequence"
 
     # --- fit / predict -----------------------------------------------------------------------------------------
     def fit(self, train: WindowSet, val: WindowSet | None = None) -> NetworkPredictor:
+        """Train on ``train`` (early stopping on ``val``, else on the last ``training.val_fraction`` of ``train``).
+        Threads and torch's random state are scoped to this call (:func:`learners.training.fit_scope`)."""
+        tr = self._training()
         if self.target not in TARGETS:
             raise ValueError(f"{type(self).__name__}: target must be one of {TARGETS}, got {self.target!r}")
         if self.target == "increment" and not is_forecast(train.task):
@@ -438,15 +477,20 @@ class NetworkPredictor(Predictor):
             if val.task != train.task or val.x.shape[1:] != train.x.shape[1:]:
                 raise ValueError(f"{type(self).__name__}: validation windows {val.x.shape} / {val.task!r} do not "
                                  f"match the training windows {train.x.shape} / {train.task!r}")
-        configure_threads(self.n_threads)
+        device = resolve_device(tr.device)
+        with fit_scope(tr.n_threads, self.seed, device):
+            self._fit(train, val, tr, device)
+        return self
+
+    def _fit(self, train: WindowSet, val: WindowSet | None, tr: Training, device: str) -> None:
         rng = np.random.default_rng(self.seed)
         idx_train = np.arange(len(train))
         if val is None:
-            n_val = int(round(len(train) * self.val_fraction))
+            n_val = int(round(len(train) * tr.val_fraction))
             idx_val, idx_train = idx_train[len(train) - n_val:], idx_train[:len(train) - n_val]
-        subsampled = self.max_train_windows is not None and idx_train.size > self.max_train_windows
+        subsampled = tr.max_train_windows is not None and idx_train.size > tr.max_train_windows
         if subsampled:
-            idx_train = np.sort(rng.choice(idx_train, size=self.max_train_windows, replace=False))
+            idx_train = np.sort(rng.choice(idx_train, size=tr.max_train_windows, replace=False))
         if idx_train.size == 0:
             raise ValueError(f"{type(self).__name__}: no training windows left")
 
@@ -469,29 +513,29 @@ class NetworkPredictor(Predictor):
             yv = torch.from_numpy(self.y_scaler_.transform(target[idx_val]).astype(np.float32))
         else:
             xv = yv = None
-        torch.manual_seed(self.seed)
-        self.module_ = self._module(self.n_features_, self.n_joints_)
+        self.module_ = self._module(self.n_features_, self.n_joints_)  # torch's stream seeded by fit_scope
         untrained = None
-        if self.linear_skip:
+        skip = getattr(self.module_, "inner", self.module_)
+        if isinstance(skip, SkipNet):
             untrained = _evaluate(self.module_, xv, yv) if xv is not None else _evaluate(self.module_, xt, yt)
-            self.skip_alpha_ = init_skip(self.module_, xt, yt, xv, yv, seed=self.seed)
+            feats = self.module_.features if isinstance(self.module_, TrigInput) else None
+            self.skip_alpha_ = init_skip(skip, xt, yt, xv, yv, seed=self.seed, features=feats)
         mode = self._resolve_train_mode(subsampled)
         slices = None
         if mode == "sequence":
             slices = make_slices(train, self.x_scaler_, self.y_scaler_.transform(target).astype(np.float32),
                                  idx_train)
-        report = train_module(self.module_, xt, yt, xv, yv, lr=self.lr, batch_size=self.batch_size,
-                              max_epochs=self.max_epochs, patience=self.patience,
-                              min_rel_improvement=self.min_rel_improvement, lr_schedule=self.lr_schedule,
-                              weight_decay=self.weight_decay, seed=self.seed, progress=self.progress,
-                              desc=self.name or type(self).__name__, epoch_windows=self.epoch_windows,
-                              device=resolve_device(self.device), untrained_val_loss=untrained, slices=slices)
+        report = train_module(self.module_, xt, yt, xv, yv, lr=tr.lr, batch_size=tr.batch_size,
+                              max_epochs=tr.max_epochs, patience=tr.patience,
+                              min_rel_improvement=tr.min_rel_improvement, lr_schedule=tr.lr_schedule,
+                              weight_decay=tr.weight_decay, seed=self.seed, progress=tr.progress,
+                              desc=self.name or type(self).__name__, epoch_windows=tr.epoch_windows,
+                              device=device, untrained_val_loss=untrained, slices=slices)
         self.train_mode_ = mode
         self.training_ = {**report.to_dict(), "train_mode": mode}
         self.history_ = report.history
         if report.failed:
             raise TrainingFailed(report.stop_reason, report)
-        return self
 
     def predict_standardised(self, ws: WindowSet, chunk: int = 8192) -> np.ndarray:
         """Raw network output (standardised target units) ``(B, n)``."""

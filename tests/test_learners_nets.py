@@ -318,3 +318,66 @@ def test_arx_recovers_a_linear_system_and_picks_alpha_on_validation() -> None:
     assert np.abs(inc.predict(ws) - y).mean() < 0.02
     with pytest.raises(ValueError, match="increment"):
         make("arx_inc").fit(windows(64, 6, task="inverse_dynamics"))
+
+
+# --- inverse dynamics: sin q, cos q inputs, no ARX skip path (learners.train.TrigInput) -----------------------------
+def gravity_windows(b: int = 400, w: int = 6, seed: int = 0) -> WindowSet:
+    """Inverse-dynamics windows whose target is gravity-like, ``3 sin q + 2 cos q`` per joint at the last row [Nm]
+    (q uniform over a full turn: far from linear)."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(b, w, 3 * N_J))
+    x[..., :N_J] = rng.uniform(-np.pi, np.pi, size=(b, w, N_J))
+    q = x[:, -1, :N_J]
+    y = 3.0 * np.sin(q) + 2.0 * np.cos(q) + 0.01 * rng.normal(size=(b, N_J))
+    return WindowSet(x=x, y=y, k_next=rng.normal(size=(b, 3 * N_J)), task="inverse_dynamics")
+
+
+def test_trig_input_appends_sin_and_cos_of_the_raw_angles() -> None:
+    from learners.train import Standardizer, TrigInput, to_channels_first
+
+    ws = gravity_windows(8)
+    sc = Standardizer.fit_windows(ws.x)
+    m = TrigInput(torch.nn.Identity(), N_J, sc.mean[:N_J], sc.std[:N_J])
+    x = to_channels_first(ws.x, sc)  # (B, F, W)
+    out = m.features(x).numpy()
+    q = ws.x.transpose(0, 2, 1)[:, :N_J]
+    assert out.shape == (8, 5 * N_J, 6)
+    np.testing.assert_allclose(out[:, :3 * N_J], x.numpy())
+    np.testing.assert_allclose(out[:, 3 * N_J:4 * N_J], np.sin(q), atol=1e-5)
+    np.testing.assert_allclose(out[:, 4 * N_J:], np.cos(q), atol=1e-5)
+
+
+def test_inputs_and_skip_auto_give_inverse_dynamics_trig_inputs_and_no_arx_skip() -> None:
+    from learners.train import SkipNet, TrigInput
+
+    idw = gravity_windows(64)
+    auto = {"inputs": "auto", "linear_skip": "auto"}
+    for name in ("cnn_tcn", "cnn_tcn_opt", "mc_lstm"):
+        p = make(name, **auto, **TINY).fit(idw)
+        assert isinstance(p.module_, TrigInput) and not isinstance(p.module_.inner, SkipNet), name
+    assert isinstance(make("cnn_tcn_trig", **TINY).fit(idw).module_, TrigInput)
+    fc = make("cnn_tcn_trig", **TINY).fit(windows(64))  # the forecast keeps the raw window and the ARX start
+    assert isinstance(fc.module_, SkipNet)
+    assert isinstance(make("cnn_tcn", **TINY).fit(idw).module_, SkipNet)  # the default: raw window, ARX start
+    bare = make("cnn_tcn_paper", **TINY).fit(idw)  # the paper's architecture as it is
+    assert isinstance(bare.module_, TCNNet)
+    assert bare.get_params()["inputs"] == "raw" and bare.get_params()["linear_skip"] is False
+
+
+def test_trig_skip_path_fits_a_gravity_like_target_where_arx_cannot() -> None:
+    """Known answer: with sin q, cos q among its inputs the ridge start of the skip path represents
+    ``3 sin q + 2 cos q`` (error near the 0.01 Nm noise); on the raw window it is ARX, a linear fit of a sinusoid."""
+    train, test = gravity_windows(400), gravity_windows(200, seed=1)
+    start = {**TINY, "max_epochs": 1, "lr": 1e-7, "channels": 8, "conv_channels": 8, "linear_skip": True}
+    trig = make("cnn_tcn", inputs="trig", **start).fit(train)
+    raw = make("cnn_tcn", inputs="raw", **start).fit(train)
+    e_trig = np.abs(trig.predict(test) - test.y).mean()
+    e_raw = np.abs(raw.predict(test) - test.y).mean()
+    assert e_trig < 0.15 and e_raw > 1.0, (e_trig, e_raw)
+
+
+def test_trig_network_exports_to_the_same_predictions() -> None:
+    ws = gravity_windows(32, w=8)
+    p = make("cnn_tcn_trig", channels=8, conv_channels=8, **TINY).fit(ws)
+    fast = export_numpy(p)
+    np.testing.assert_allclose(fast.predict(ws.x), p.predict(ws), atol=1e-4)

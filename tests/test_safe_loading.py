@@ -27,7 +27,7 @@ from identification.regressor import chain_of
 from identification.robot import Payload, RobotModel, cura6, from_urdf
 from learners import base
 from learners.base import load
-from learners.registry import REGISTRY, TASKS_OF, make
+from learners.registry import REGISTRY, TASKS_OF, make, option_names
 
 torch.set_num_threads(1)
 W = 6
@@ -57,9 +57,9 @@ def prepared(robot: RobotModel, n_samples: int = 160, seed: int = 0) -> Prepared
 
 def tiny(name: str, robot: RobotModel):
     """Registry predictor ``name`` with the small/fast overrides its class accepts (and ``robot`` if it has one)."""
-    valid = set(REGISTRY[name][0]._param_names())
+    valid = set(option_names(name))
     kw = {k: v for k, v in TINY.items() if k in valid}
-    if "robot" in valid:
+    if REGISTRY[name][0].needs_robot:
         kw["robot"] = robot
     return make(name, **kw)
 

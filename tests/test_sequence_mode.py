@@ -16,6 +16,7 @@ from learners.lstm import LSTMPredictor
 from learners.sequence import contiguous_runs, make_slices, receptive_field, sequence_output
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor
 from learners.train import Standardizer, to_channels_first
+from learners.training import Training
 from learners.windows import WindowSet
 
 N = 3  # joints
@@ -53,12 +54,17 @@ def test_runs_are_the_clips():
 
 def _fitted_module(pred, ws):
     """A predictor's module with random (trained for one short epoch) weights, dropout off."""
-    pred.set_params(max_epochs=1, progress=False, n_threads=1, epoch_windows=512, train_mode="window").fit(ws)
+    pred.set_params(training=Training(max_epochs=1, progress=False, n_threads=1, epoch_windows=512,
+                                      train_mode="window")).fit(ws)
     return pred
 
 
 @pytest.mark.parametrize("make", [lambda: JointwiseCNNTCNPredictor(),
-                                  lambda: TCNPredictor(kernel_size=3, dilations=(1, 2), channels=16)])
+                                  lambda: TCNPredictor(kernel_size=3, dilations=(1, 2), channels=16),
+                                  # sin q, cos q inputs (per step: causal), without and with the skip path
+                                  lambda: JointwiseCNNTCNPredictor(inputs="trig", linear_skip=False),
+                                  lambda: TCNPredictor(kernel_size=2, dilations=(1, 2), channels=8, inputs="trig",
+                                                       linear_skip=True)])
 def test_sequence_predictions_equal_windowed(make):
     ws = clip_windows()
     pred = _fitted_module(make(), ws)
@@ -97,22 +103,23 @@ def test_sequence_loss_and_gradient_equal_windowed():
 def test_sequence_mode_refused_beyond_the_window():
     ws = clip_windows()
     with pytest.raises(ValueError, match=r"receptive field of 63 steps exceeds the window of 16"):
-        CNNTCNPredictor(train_mode="sequence", max_epochs=1, progress=False).fit(ws)
+        CNNTCNPredictor(training=Training(train_mode="sequence", max_epochs=1, progress=False)).fit(ws)
     with pytest.raises(ValueError, match="recurrent"):
-        LSTMPredictor(train_mode="sequence", max_epochs=1, progress=False).fit(ws)
-    with pytest.raises(ValueError, match="train_mode must be one of"):
-        TCNPredictor(train_mode="slices", max_epochs=1, progress=False).fit(ws)
+        LSTMPredictor(training=Training(train_mode="sequence", max_epochs=1, progress=False)).fit(ws)
+    with pytest.raises(ValueError, match=r"Training.train_mode = 'slices': expected one of"):
+        Training(train_mode="slices")
 
 
 def test_auto_mode_takes_sequence_only_where_it_is_the_same_model():
     ws = clip_windows()
-    kw = dict(max_epochs=8, progress=False, n_threads=1, lr=3e-3, seed=0)
-    opt = JointwiseCNNTCNPredictor(**kw).fit(ws, clip_windows(seed=1))
+    opt = JointwiseCNNTCNPredictor(seed=0, training=Training(max_epochs=8, progress=False, n_threads=1, lr=3e-3))
+    opt.fit(ws, clip_windows(seed=1))
     assert opt.training_["train_mode"] == "sequence"
     assert opt.training_["best_val_loss"] < opt.training_["initial_val_loss"]  # it learns
     assert opt.training_["history"][-1]["samples_seen"] == len(opt.training_["history"]) * len(ws)
-    assert CNNTCNPredictor(max_epochs=1, progress=False).fit(ws).training_["train_mode"] == "window"
-    sub = JointwiseCNNTCNPredictor(max_epochs=1, progress=False, max_train_windows=100).fit(ws)
+    one = Training(max_epochs=1, progress=False)
+    assert CNNTCNPredictor(training=one).fit(ws).training_["train_mode"] == "window"
+    sub = JointwiseCNNTCNPredictor(training=one.replace(max_train_windows=100)).fit(ws)
     assert sub.training_["train_mode"] == "window"  # a random subset: slices would compute unused steps
     # the fitted sequence-mode model predicts through the ordinary windowed path
     assert np.all(np.isfinite(opt.predict(ws)))

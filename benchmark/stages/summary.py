@@ -7,7 +7,15 @@ from __future__ import annotations
 import numpy as np
 
 ORDER = ["cnn_tcn_opt", "cnn_tcn", "tcn", "mc_lstm"]  # the paper's claimed ordering (best first)
-NETWORK_PREFIXES = ("lstm", "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid")
+
+
+def is_network(row_name: str) -> bool:
+    """Is a table row (a registry name, possibly followed by a note such as a filter) a network? The class tag
+    ``is_network`` of :mod:`learners.base` decides, not a list of names."""
+    from learners.registry import REGISTRY
+
+    entry = REGISTRY.get(row_name.split(" ")[0])
+    return entry is not None and entry[0].is_network
 
 
 def _fmt_row(r) -> str:
@@ -65,7 +73,7 @@ def write_summary(runner, results: dict) -> list[str]:
                 text += (f". NOT CONVERGED (no ranking claimed): {', '.join(nc.predictor)}")
             arx_name = "arx_inc" if (ok.predictor == "arx_inc").any() else "arx"
             arx = ok[ok.predictor == arx_name]
-            nets = ok[ok.predictor.map(lambda p: p.split(" ")[0].removesuffix("_inc") in NETWORK_PREFIXES)]
+            nets = ok[ok.predictor.map(is_network)]
             if len(arx) and len(nets):
                 a = arx.iloc[0]
                 beat = [p for p, (_, r) in zip(nets.predictor, nets.iterrows()) if _beats(r, a)]
