@@ -40,6 +40,9 @@ REGISTRY: dict[str, tuple[type[Predictor], dict[str, Any], tuple[str, ...], str]
     "arx": (ARXPredictor, {}, ALL, "linear ARX: ridge on the standardised window (alpha chosen on validation)"),
     "lstm": (LSTMPredictor, {}, ALL, "2 x 64 LSTM"),
     "mc_lstm": (McLSTMPredictor, {}, ALL, "multi-channel LSTM after ref. [14]"),
+    "mc_lstm_trig": (McLSTMPredictor, {"inputs": "auto", "linear_skip": "auto"}, ALL,
+                     "Mc-LSTM; inverse dynamics: each joint's LSTM also fed sin q, cos q, no linear skip path "
+                     "(forecast: as mc_lstm)"),
     "cnn_lstm": (CNNLSTMPredictor, {}, ALL, "CNN-LSTM after ref. [14]"),
     "tcn": (TCNPredictor, {}, ALL, "TCN, kernel 3, dilations 1,2,4,8"),
     "cnn_tcn": (CNNTCNPredictor, {}, ALL, "CNN-TCN (paper Fig. 4)"),

@@ -43,7 +43,9 @@ def task_of(name: str) -> str:
 
 
 def bare(name: str) -> bool:
-    return REGISTRY[name][1].get("linear_skip") is False
+    """A network without the skip path on its task ("auto": none in inverse dynamics)."""
+    skip = REGISTRY[name][1].get("linear_skip")
+    return skip is False or (skip == "auto" and task_of(name) == "inverse_dynamics")
 
 
 def fit_data(windows: dict, name: str) -> tuple:
