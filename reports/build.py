@@ -51,6 +51,7 @@ from reports.results import (  # noqa: E402, F401 - re-exported: the report's re
     MEASURED_LABEL,
     PAPER_LABEL,
     SIMULATED_LABEL,
+    convergence_flags,
     data_label,
     default_noise,
     is_simulated,
@@ -61,15 +62,14 @@ from reports.results import (  # noqa: E402, F401 - re-exported: the report's re
     split_number_title,
     split_order,
     task_label,
+    unit_name,
 )
 
 TEMPLATE = Path(__file__).resolve().parent / "templates" / "title.txt"
 A4_LANDSCAPE = (11.69, 8.27)
 
 PT_PER_INCH = 72.0
-MARGIN_X = 32.0  # pt, left and right
-MARGIN_TOP = 30.0
-MARGIN_BOTTOM = 30.0  # the footer sits below it
+MARGIN_X, MARGIN_TOP, MARGIN_BOTTOM = typeset.MARGIN_X, typeset.MARGIN_TOP, typeset.MARGIN_BOTTOM  # pt
 LEADING = 1.3  # line height / font size
 COL_SEP = 2  # characters between table columns
 TABLE_SIZES = (7.5, 7.0)  # font sizes a monospace table may take before it is split into column parts
@@ -368,59 +368,15 @@ class PageFlow:
 
 
 # --- content helpers --------------------------------------------------------------------------------------------
-def _unit_name(r: dict, res: dict | None = None) -> str:
-    return (f"{r.get('predictor')} ({split_label(r.get('split', '?'), res).split(':')[0]}, "
-            f"{task_label(r.get('task', '?'))}, seed {r.get('seed')}"
-            + (f", window {r['window']}" if r.get("group", "main") != "main" else "") + ")")
-
-
-def convergence_flags(res: dict, limit: int = 10) -> list[str]:
-    """Sentences on the network units that did not converge and the units that failed (all groups)."""
-    recs = res.get("records", [])
-    nets = [r for r in recs if r.get("training")]
-    nc = [r for r in recs if tables_mod.record_status(r) == "not_converged"]
-    failed = [r for r in recs if tables_mod.record_status(r) == "failed"]
-    out = []
-    if nets or nc:
-        if nc:
-            names = [f"{_unit_name(r, res)}: stop {(r.get('training') or {}).get('stop_reason', '?')}"
-                     for r in nc[:limit]]
-            more = f"; and {len(nc) - limit} more" if len(nc) > limit else ""
-            out.append(f"Convergence: {len(nc)} of {len(nets)} network units did not converge "
-                       f"({tables_mod.NOT_CONVERGED_MARK}, never ranked; learning curves in appendix.pdf): "
-                       + "; ".join(names) + more + ".")
-        else:
-            out.append(f"Convergence: all {len(nets)} network units converged (early stopping on validation).")
-    if failed:
-        names = [_unit_name(r, res) for r in failed[:limit]]
-        more = f"; and {len(failed) - limit} more" if len(failed) > limit else ""
-        out.append(f"FAILED: {len(failed)} of {len(recs)} units have no result (reasons on the Failed units page): "
-                   + "; ".join(names) + more + ".")
-    elif recs:
-        out.append(f"No unit failed ({len(recs)} units).")
-    return out
-
-
 def headline(res: dict) -> hl.Headline:
     """The run's :class:`reports.headline.Headline` (main records, default window and noise)."""
     return hl.build_headline(res, main_aggregate(res))
 
 
-def headline_title(res: dict, label: str) -> tuple[str, str]:
-    """The headline figure's title and subtitle."""
-    origin = ("every number comes from the simulator, not from a real robot" if is_simulated(res)
-              else "numbers measured on the real robot")
-    run = res.get("run", {})
-    sub = (f"profile {run.get('profile', '?')}, dataset {run.get('dataset', '?')}, seeds {run.get('seeds', '?')}, "
-           f"window {run.get('window', '?')}; reference: \"A Collaborative Robot Torque Prediction Method Based on "
-           "CNN-TCN Model\" (CURA6, Tables III-V). Table and verdict: next page.")
-    return f"Σ MAE per split and task — {label}: {origin}", sub
-
-
 def headline_figure(res: dict, label: str, h: hl.Headline | None = None) -> plt.Figure:
     """Page 1: the headline figure."""
     h = h or headline(res)
-    title, sub = headline_title(res, label)
+    title, sub = hl.headline_title(res, label)
     return figures.headline_figure(h, title, label, subtitle=sub)
 
 

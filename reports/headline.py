@@ -277,3 +277,14 @@ def headline_table(h: Headline, sections: bool = False) -> Table:
     if any(t == "forecast_planned" for _, t in h.columns):
         notes.append("forecast (planned): every predictor also sees the planned q, qd, qdd at t+1.")
     return Table(header=header, rows=rows, kinds=kinds, notes=notes, repeat=len(lead) + 1, sortable=not sections)
+
+
+def headline_title(res: dict, label: str) -> tuple[str, str]:
+    """The headline figure's title and subtitle."""
+    origin = ("every number comes from the simulator, not from a real robot" if R.is_simulated(res)
+              else "numbers measured on the real robot")
+    run = res.get("run", {})
+    sub = (f"profile {run.get('profile', '?')}, dataset {run.get('dataset', '?')}, seeds {run.get('seeds', '?')}, "
+           f"window {run.get('window', '?')}; reference: \"A Collaborative Robot Torque Prediction Method Based on "
+           "CNN-TCN Model\" (CURA6, Tables III-V). Table and verdict: next page.")
+    return f"Σ MAE per split and task — {label}: {origin}", sub

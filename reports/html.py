@@ -103,12 +103,10 @@ def _table_block(table: typeset.Table, ident: str = "") -> str:
 
 def render(out_dir: Path, res: dict) -> str:
     """The whole page as a string."""
-    from reports import build as build_mod
-
     label = R.data_label(res)
     agg = R.main_aggregate(res)
     h = hl.build_headline(res, agg)
-    title, sub = build_mod.headline_title(res, label)
+    title, sub = hl.headline_title(res, label)
     origin = ("every number comes from the simulator, not from a real robot" if R.is_simulated(res)
               else "measured on the real robot")
     parts = [f"<h1>torquebench results</h1><p class=\"label\">{html.escape(label)}: {origin}</p>"
@@ -120,7 +118,7 @@ def render(out_dir: Path, res: dict) -> str:
         head.append(_table_block(hl.headline_table(h), "headline-table"))
         head.append("<h3>Verdict</h3><ul class=\"verdict\">"
                     + "".join(f"<li>{html.escape(v)}</li>" for v in hl.verdicts(h)) + "</ul>")
-    head += [f'<p class="note">{html.escape(x)}</p>' for x in build_mod.convergence_flags(res)]
+    head += [f'<p class="note">{html.escape(x)}</p>' for x in R.convergence_flags(res)]
     parts.append(_section("Headline: Σ MAE per split and task", "\n".join(head), "headline"))
 
     task = "forecast" if len(agg) and (agg["task"] == "forecast").any() else (

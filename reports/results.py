@@ -145,3 +145,37 @@ def spread_of(row: pd.Series | dict, metric: str = tables_mod.RANK_METRIC) -> fl
             if v == v:  # not NaN
                 vals.append(v)
     return max(vals) if vals else 0.0
+
+
+def unit_name(r: dict, res: dict | None = None) -> str:
+    """A unit named for a reader: predictor (split, task, seed[, window])."""
+    return (f"{r.get('predictor')} ({split_label(r.get('split', '?'), res).split(':')[0]}, "
+            f"{task_label(r.get('task', '?'))}, seed {r.get('seed')}"
+            + (f", window {r['window']}" if r.get("group", "main") != "main" else "") + ")")
+
+
+def convergence_flags(res: dict, limit: int = 10) -> list[str]:
+    """Sentences on the network units that did not converge and the units that failed (all groups)."""
+    recs = res.get("records", [])
+    nets = [r for r in recs if r.get("training")]
+    nc = [r for r in recs if tables_mod.record_status(r) == "not_converged"]
+    failed = [r for r in recs if tables_mod.record_status(r) == "failed"]
+    out = []
+    if nets or nc:
+        if nc:
+            names = [f"{unit_name(r, res)}: stop {(r.get('training') or {}).get('stop_reason', '?')}"
+                     for r in nc[:limit]]
+            more = f"; and {len(nc) - limit} more" if len(nc) > limit else ""
+            out.append(f"Convergence: {len(nc)} of {len(nets)} network units did not converge "
+                       f"({tables_mod.NOT_CONVERGED_MARK}, never ranked; learning curves in appendix.pdf): "
+                       + "; ".join(names) + more + ".")
+        else:
+            out.append(f"Convergence: all {len(nets)} network units converged (early stopping on validation).")
+    if failed:
+        names = [unit_name(r, res) for r in failed[:limit]]
+        more = f"; and {len(failed) - limit} more" if len(failed) > limit else ""
+        out.append(f"FAILED: {len(failed)} of {len(recs)} units have no result (reasons on the Failed units page): "
+                   + "; ".join(names) + more + ".")
+    elif recs:
+        out.append(f"No unit failed ({len(recs)} units).")
+    return out

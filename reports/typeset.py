@@ -22,6 +22,10 @@ from matplotlib.patches import Rectangle
 from matplotlib.textpath import TextToPath
 
 MIN_FONT = 7.0  #: no text of the report is set smaller
+#: page geometry of every report page [pt]: left/right margin, top margin, bottom margin (the footer sits below it)
+MARGIN_X = 32.0
+MARGIN_TOP = 30.0
+MARGIN_BOTTOM = 30.0
 SIZES = (8.0, 7.5, 7.0)
 PAD = 7.0  #: points between columns
 LEADING = 1.25
@@ -180,8 +184,6 @@ def _text(flow, x: float, y: float, s: str, size: float, ha: str = "left", **sty
 
 
 def _draw_part(flow, table: Table, cols: list[int], w: list[float], size: float, stacked: bool, label: str) -> None:
-    from reports.build import MARGIN_BOTTOM, MARGIN_X  # the page geometry has one place
-
     line_h = size * LEADING
     xs, x = {}, MARGIN_X
     for c in cols:
