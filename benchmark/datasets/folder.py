@@ -25,6 +25,12 @@ every error names the manifest file and the key.
   core is :mod:`benchmark.identify_cli`. Without identification clips the default split's training clips are used
   (and its test clips without validation clips); the text says so.
 * **Noise floor**: with ``simulated: true`` and ``tau_true1..n`` columns, :meth:`FolderDataset.noise_free_torque`.
+* **Checked before the run starts** (:meth:`FolderDataset.load`, called before the run takes its lock): every file
+  is a path inside the folder, no two clips name the same file (resolved path) or hold the same content (SHA-256),
+  every clip in the schema at ``rate_hz``, every split's clips long enough, enough identification samples.
+* **Resampling**: ``resample_hz`` (below ``rate_hz``) runs everything at that rate; each clip goes through the causal
+  anti-alias filter of :func:`benchmark.data.preprocess.resample` first; the log, summary and identification text
+  say so.
 """
 
 from __future__ import annotations
