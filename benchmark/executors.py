@@ -37,6 +37,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cache
+from pathlib import Path
 
 from benchmark.run_options import ray_available  # noqa: F401 (re-exported; the one definition)
 from learners.training import available_cpus  # noqa: F401 (re-exported; the one definition)
@@ -122,6 +123,19 @@ def pinned_threads(n: int) -> Iterator[None]:
                 torch.set_num_threads(before)
 
 
+#: the packages whose BLAS / OpenMP runtimes compute a unit's numbers (numpy and scipy: least squares, ridge; torch)
+NUMERIC_PACKAGES = ("numpy", "scipy", "torch")
+
+
+def _package_of(filepath: str) -> str:
+    """The top-level package a shared library ships in: ``.../site-packages/numpy.libs/libx.so`` -> ``numpy``."""
+    parts = Path(filepath).parts
+    for i, part in enumerate(parts[:-1]):
+        if part in ("site-packages", "dist-packages") and i + 1 < len(parts):
+            return parts[i + 1].split(".")[0]
+    return ""
+
+
 @cache
 def numerics(n_threads: int) -> dict:
     """What decides a unit's numbers besides its configuration, data and code: the pinned thread count, each BLAS /
@@ -133,7 +147,10 @@ def numerics(n_threads: int) -> dict:
     from threadpoolctl import threadpool_info
 
     _load_numeric_libraries()
-    pools = sorted({f"{i.get('internal_api')} {i.get('version')} {i.get('architecture')}" for i in threadpool_info()})
+    # only the runtimes of the libraries a unit computes with: which other pools are loaded (SCS's OpenBLAS through
+    # cvxpy, scikit-learn's OpenMP through gpytorch, ...) depends on what the process imported before, not on numbers
+    pools = sorted({f"{i.get('internal_api')} {i.get('version')} {i.get('architecture')}" for i in threadpool_info()
+                    if _package_of(i.get("filepath", "")) in NUMERIC_PACKAGES})
     return {"threads": int(n_threads), "pools": pools, "numpy": numpy.__version__, "scipy": scipy.__version__,
             "torch": torch.__version__}
 

@@ -108,3 +108,22 @@ def test_what_still_decides_the_numbers_is_in_the_unit_key() -> None:
     r2 = Runner(tiny_cfg("training.n_threads=2"), Path("/nonexistent"), log=silent)
     r2.data_ids = {1.0: "d"}
     assert r2.unit_ident(u)["numerics"]["threads"] == 2 and r2.unit_path(u) != r.unit_path(u)
+
+
+def test_unit_key_numerics_do_not_depend_on_what_else_was_imported():
+    """Other packages' BLAS / OpenMP runtimes (SCS's OpenBLAS via cvxpy, scikit-learn's OpenMP) load or not by what
+    the process imported before; they must not enter the unit key, or a resume in another process misses its units."""
+    import subprocess
+    import sys
+
+    from benchmark.executors import _package_of, numerics
+
+    assert _package_of("/x/lib/python3.11/site-packages/numpy.libs/libscipy_openblas64_.so") == "numpy"
+    assert _package_of("/x/site-packages/torch/lib/libgomp.so.1") == "torch"
+    assert _package_of("/usr/lib/libgomp.so.1") == ""
+    code = ("import json, cvxpy, sklearn.cluster, gpytorch; from benchmark.executors import numerics; "
+            "print(json.dumps(numerics(1)))")
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    import json
+
+    assert json.loads(other) == numerics.__wrapped__(1)
