@@ -149,8 +149,9 @@ def numerics(n_threads: int) -> dict:
     _load_numeric_libraries()
     # only the runtimes of the libraries a unit computes with: which other pools are loaded (SCS's OpenBLAS through
     # cvxpy, scikit-learn's OpenMP through gpytorch, ...) depends on what the process imported before, not on numbers
+    # (and BLAS only: whether torch's OpenMP runtime is listed depends on the import order too; torch's version is in)
     pools = sorted({f"{i.get('internal_api')} {i.get('version')} {i.get('architecture')}" for i in threadpool_info()
-                    if _package_of(i.get("filepath", "")) in NUMERIC_PACKAGES})
+                    if i.get("user_api") == "blas" and _package_of(i.get("filepath", "")) in NUMERIC_PACKAGES})
     return {"threads": int(n_threads), "pools": pools, "numpy": numpy.__version__, "scipy": scipy.__version__,
             "torch": torch.__version__}
 
@@ -307,18 +308,23 @@ class _Pool:
 
         self._mp = mp
         self._before = set(mp.active_children())
+        self._seen: set = set()
         self.executor = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"),
                                             initializer=_init_worker, initargs=(n_threads, os.getpid()))
 
     def workers(self) -> list:
-        return [p for p in self._mp.active_children() if p not in self._before]
+        """The pool's live worker processes (every one seen so far is remembered, so :meth:`stop` ends them all)."""
+        found = [p for p in self._mp.active_children() if p not in self._before]
+        self._seen.update(found)
+        return found
 
     def stop(self) -> float:
         """Cancel the queued units, terminate the workers (SIGTERM), kill what is left after :data:`STOP_GRACE_S`;
         returns the seconds it took."""
         t0 = time.perf_counter()
         with _signals_held():
-            procs = self.workers()
+            self.workers()
+            procs = [p for p in self._seen if p.is_alive()]
             self.executor.shutdown(wait=False, cancel_futures=True)
             for p in procs:
                 p.terminate()

@@ -14,10 +14,21 @@ from tests.test_env_independence import fingerprint
 from tests.test_run_integrity import silent, tiny_cfg
 
 
+def _serial(out) -> None:
+    Runner(tiny_cfg(), out, log=silent, executor="serial").run()
+
+
 @pytest.fixture(scope="module")
 def serial_run(tmp_path_factory):
+    """The serial run in a fresh process, as a user's command runs it: the test process has imported (and set) what
+    a hundred other tests needed, which is no environment a run is promised to be independent of."""
+    import multiprocessing as mp
+
     out = tmp_path_factory.mktemp("serial")
-    Runner(tiny_cfg(), out, log=silent, executor="serial").run()
+    proc = mp.get_context("spawn").Process(target=_serial, args=(out,))
+    proc.start()
+    proc.join(600)
+    assert proc.exitcode == 0, f"serial run exited {proc.exitcode}"
     return fingerprint(out)
 
 
