@@ -156,16 +156,7 @@ class Grid:
 
 def _pack(cols: list[int], widths: list[int], budget: int) -> list[list[int]]:
     """Columns packed greedily, in order, into parts no wider than ``budget`` characters (separators included)."""
-    parts: list[list[int]] = [[]]
-    used = 0
-    for c in cols:
-        need = widths[c] + (COL_SEP if parts[-1] else 0)
-        if parts[-1] and used + need > budget:
-            parts.append([])
-            used, need = 0, widths[c]
-        parts[-1].append(c)
-        used += need
-    return parts
+    return typeset.pack_columns(cols, widths, budget, COL_SEP)
 
 
 class PageFlow:

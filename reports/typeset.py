@@ -138,16 +138,23 @@ def _widths(table: Table, size: float, stacked: bool) -> list[float]:
 def _parts(table: Table, w: list[float], avail: float) -> list[list[int]]:
     keep = list(range(min(table.repeat, table.ncol)))
     budget = avail - sum(w[c] + PAD for c in keep)
+    parts = pack_columns(range(len(keep), table.ncol), w, budget, PAD)
+    return [keep + p for p in parts if p] or [keep]
+
+
+def pack_columns(cols, widths, budget: float, sep: float) -> list[list[int]]:
+    """Columns ``cols`` packed greedily, in order, into parts no wider than ``budget`` (in the unit of ``widths``,
+    ``sep`` between neighbouring columns of a part)."""
     parts: list[list[int]] = [[]]
     used = 0.0
-    for c in range(len(keep), table.ncol):
-        need = w[c] + (PAD if parts[-1] else 0.0)
+    for c in cols:
+        need = widths[c] + (sep if parts[-1] else 0.0)
         if parts[-1] and used + need > budget:
             parts.append([])
-            used, need = 0.0, w[c]
+            used, need = 0.0, widths[c]
         parts[-1].append(c)
         used += need
-    return [keep + p for p in parts if p] or [keep]
+    return parts
 
 
 def layout(table: Table, avail: float, sizes: tuple[float, ...] = SIZES) -> tuple[float, bool, list[list[int]],

@@ -14,6 +14,7 @@ import pytest
 
 from benchmark.datasets.folder import FolderDataset, ManifestError
 from benchmark.example_folder import generate
+from tests.test_folder_dataset import _set as set_key
 
 #: the tiny run of tests/test_folder_dataset.py (never reached here: every case fails before any stage)
 TINY = ["seeds=[0]", 'tasks=["forecast"]', 'predictors.forecast=["persistence"]', "training.max_epochs=1",
@@ -47,13 +48,6 @@ def edit_csv(name: str, fn):
     return edit
 
 
-def set_key(path: list, value):
-    def edit(m):
-        obj = m
-        for k in path[:-1]:
-            obj = obj[k]
-        obj[path[-1]] = value
-    return edit
 
 
 def nan_cell(df):
