@@ -298,6 +298,14 @@ def _work(unit) -> dict:
     return compute(_CTX, unit)
 
 
+def _wait_dead(procs: list, timeout_s: float) -> None:
+    """Poll until every process of ``procs`` has exited, at most ``timeout_s`` seconds (``join`` with a timeout was
+    seen to return while a terminated worker was still alive)."""
+    deadline = time.monotonic() + timeout_s
+    while any(p.is_alive() for p in procs) and time.monotonic() < deadline:
+        time.sleep(0.02)
+
+
 class _Pool:
     """A fork-based ``ProcessPoolExecutor`` that knows its worker processes (those of
     ``multiprocessing.active_children()`` that it started) so that :meth:`stop` can end them at once."""
@@ -328,13 +336,11 @@ class _Pool:
             self.executor.shutdown(wait=False, cancel_futures=True)
             for p in procs:
                 p.terminate()
-            deadline = time.monotonic() + STOP_GRACE_S
-            for p in procs:
-                p.join(max(0.0, deadline - time.monotonic()))
+            _wait_dead(procs, STOP_GRACE_S)
             for p in procs:
                 if p.is_alive():
                     p.kill()
-                    p.join(1.0)
+            _wait_dead(procs, 1.0)
         return time.perf_counter() - t0
 
 
