@@ -1,0 +1,137 @@
+"""The settings models (benchmark.settings): the loaded configuration of every profile is the same dict as before
+the models (same keys, order, values and types, so the same unit-cache hash), the README is the generated text, and
+every bad value is refused with a message naming the key and what is expected."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import pytest
+
+from benchmark import config, settings
+from benchmark.errors import ConfigError
+
+REFERENCE = Path(__file__).parent / "reference" / "config_profiles.json"
+README = Path(config.PROFILE_DIR) / "README.md"
+
+
+@pytest.mark.parametrize("case", sorted(json.loads(REFERENCE.read_text())))
+def test_loaded_config_is_the_reference_dict(case: str) -> None:
+    """Oracle: ``config.load`` outputs captured from the hand-written validation, before the models existed."""
+    ref = json.loads(REFERENCE.read_text())[case]
+    cfg = config.load(ref["profile"], None, ref["overrides"])
+    assert json.dumps(cfg) == json.dumps(ref["config"])  # keys, their order, values, int vs float
+    assert config.config_hash(cfg) == ref["config_hash"]
+
+
+def test_every_profile_loads_and_the_defaults_are_the_paper_profile() -> None:
+    for name in config.profiles():
+        assert config.load(name)["profile"] == name
+    paper = config.load("paper")
+    assert json.dumps(paper) == json.dumps(settings.defaults())
+    a, b = settings.defaults(), settings.defaults()
+    a["training"]["lr"] = 1.0
+    a["seeds"].append(9)
+    assert b["training"]["lr"] == 0.001 and b["seeds"] == [0, 1, 2]  # fresh copies
+
+
+def test_readme_is_generated_from_the_models() -> None:
+    assert README.read_text() == settings.readme(), \
+        "stale: python -m benchmark.settings --readme > benchmark/profiles/README.md"
+    assert settings.main(["--check", str(README)]) == 0
+
+
+def _leaves(model, prefix=""):
+    for name, info in model.model_fields.items():
+        sub = settings._section(info.annotation)
+        if sub is not None:
+            yield from _leaves(sub, f"{prefix}{name}.")
+        else:
+            yield f"{prefix}{name}", info
+
+
+def test_every_key_is_in_the_readme_with_a_description() -> None:
+    text = README.read_text()
+    keys = list(_leaves(settings.Settings))
+    assert len(keys) > 90
+    for key, info in keys:
+        assert info.description, key
+        assert f"| `{key}` |" in text, key
+
+
+def _with(key: str, value):
+    cfg = settings.defaults()
+    cur = cfg
+    parts = key.split(".")
+    for p in parts[:-1]:
+        cur = cur[p]
+    cur[parts[-1]] = value
+    return cfg
+
+
+@pytest.mark.parametrize("key,value,expected", [
+    ("training.max_epochs", "3", "an integer >= 1"),
+    ("training.max_epochs", 3.0, "an integer >= 1"),
+    ("training.max_epochs", True, "an integer >= 1"),
+    ("training.epoch_windows", 0, "an integer >= 1 or null"),
+    ("training.lr", 0, "a number > 0.0"),
+    ("training.lr", float("nan"), "a number > 0.0"),
+    ("training.progress", 1, "true or false"),
+    ("training.device", "tpu", "one of cpu, cuda, auto"),
+    ("window", 25, "an integer in 4..24"),
+    ("seeds", [], "a non-empty JSON list, each an integer >= 0"),
+    ("seeds", [0, -1], "a non-empty JSON list, each an integer >= 0"),
+    ("tasks", ["forecast", "nope"], "a non-empty JSON list of forecast, forecast_planned, inverse_dynamics"),
+    ("accel_filter.forecast", "acausal", "one of causal, zero_phase"),
+    ("detection.contacts.levels", [0.1, 0], "each a number > 0.0"),
+    ("detection.observer.method", "svd", "one of ols, wls, lmi"),
+    ("detection.roc_factors", [0.1, 10.0, 2.5], "a JSON list [lo, hi, n]"),
+    ("excitation.criterion", "trace", "one of cond, logdet"),
+    ("ur10e.folds", 19, "an integer in 2..18"),
+    ("twin.overrides", [], "an object"),
+])
+def test_bad_values_name_the_key_and_what_is_expected(key, value, expected) -> None:
+    with pytest.raises(ConfigError) as err:
+        settings.check(_with(key, value))
+    assert str(err.value).startswith(f"config key {key!r} = {value!r}: expected ")
+    assert expected in str(err.value)
+
+
+@pytest.mark.parametrize("key,value", [("training.epoch_windows", None), ("training.lr", 3), ("window", 4),
+                                       ("noise_sweep.scales", [0, 2.5]), ("seeds", [7]),
+                                       ("traces.predictors", []), ("detection.observer.friction", "stribeck")])
+def test_good_values_pass(key, value) -> None:
+    settings.check(_with(key, value))
+
+
+def test_choices_are_the_vocabularies_of_their_modules() -> None:
+    """One place per vocabulary: a value is accepted exactly when the owning module lists it."""
+    from benchmark.executors import EXECUTORS
+    from learners.training import LR_SCHEDULES
+
+    for v in LR_SCHEDULES:
+        settings.check(_with("training.lr_schedule", v))
+    for v in EXECUTORS:
+        settings.check(_with("executor", v))
+    with pytest.raises(ConfigError, match="one of " + ", ".join(LR_SCHEDULES)):
+        settings.check(_with("training.lr_schedule", "cosine"))
+
+
+def test_unknown_keys_are_refused_by_the_models_too() -> None:
+    cfg = settings.defaults()
+    cfg["training"]["lr_shedule"] = "plateau"
+    with pytest.raises(ConfigError, match=r"unknown config key 'training.lr_shedule'; valid keys here: .*lr_schedule"):
+        settings.check(cfg)
+    with pytest.raises(ConfigError, match=r"unknown config key 'training.lr_shedule' in --set"):
+        config.load("quick", None, ["training.lr_shedule=none"])
+
+
+def test_load_keeps_the_values_as_written() -> None:
+    """An integer given for a number stays an integer (the unit key hashes the dict): no coercion by the models."""
+    cfg = config.load("quick", None, ["training.lr=1", "noise_sweep.scales=[1, 2.5]"])
+    assert type(cfg["training"]["lr"]) is int and [type(x) for x in cfg["noise_sweep"]["scales"]] == [int, float]
+    before = copy.deepcopy(cfg)
+    config.validate(cfg)
+    assert json.dumps(cfg) == json.dumps(before)
