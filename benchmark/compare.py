@@ -101,11 +101,13 @@ def _fallback_info(agg: pd.DataFrame) -> dict:
     return out
 
 
-def run_comparison(dataset: dict, agg: pd.DataFrame, splits_info: dict | None, cfg: dict) -> dict:
+def run_comparison(dataset: dict, agg: pd.DataFrame, splits_info: dict | None, cfg: dict,
+                   base_variant: float = 1.0) -> dict:
     """The comparison rows of one run: ``{"dataset", "label", "simulated", "rows": [...]}``, one row per table
-    split (``splits_info``, :func:`benchmark.stages.tabulate.table_splits`) and task of ``cfg``."""
+    split (``splits_info``, :func:`benchmark.stages.tabulate.table_splits`) and task of ``cfg``, on the rows of the
+    main tables' noise scale ``base_variant`` (:meth:`benchmark.datasets.base.Dataset.base_variant`)."""
     info = splits_info or _fallback_info(agg)
-    s0 = float(cfg["twin"]["noise_scale"])
+    s0 = float(base_variant)
     rows = []
     for split, si in info.items():
         for task in cfg["tasks"]:
@@ -276,7 +278,8 @@ def load_run(out_dir: Path) -> dict:
         if key not in res:
             raise ValueError(f"{path}: no {key!r} entry (a results file of an unfinished or older run)")
     agg = pd.DataFrame(res["aggregate"])
-    return run_comparison(res["dataset"], agg, res.get("splits_info"), res["run"]["config"])
+    return run_comparison(res["dataset"], agg, res.get("splits_info"), res["run"]["config"],
+                          res["run"].get("base_variant", 1.0))
 
 
 def cli_main(argv: list[str] | None = None) -> int:

@@ -35,11 +35,11 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
 from benchmark.run_options import ray_available  # noqa: F401 (re-exported; the one definition)
+from benchmark.stages.context import RunContext
 from learners.training import available_cpus  # noqa: F401 (re-exported; the one definition)
 
 EXECUTORS = ("serial", "local", "ray")
@@ -51,27 +51,8 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 STOP_GRACE_S = 3.0
 
 
-@dataclass
-class UnitContext:
-    """What a unit needs, and nothing that cannot travel to another process: the configuration, the dataset plugin,
-    the splits and their ids. The robot model is rebuilt from the plugin where it is used."""
-
-    cfg: dict
-    dataset: object
-    splits: dict
-    data_ids: dict
-    trace_split: str
-    _robot: object = field(default=None, repr=False)
-    _windows: object = field(default=None, repr=False)
-
-    @property
-    def robot(self):
-        if self._robot is None:
-            self._robot = self.dataset.robot(self.cfg)
-        return self._robot
-
-    def __getstate__(self) -> dict:
-        return {**self.__dict__, "_robot": None, "_windows": None}
+#: what a unit needs in its worker: the run's context, pickled without its log, robot and in-memory caches
+UnitContext = RunContext
 
 
 def compute(ctx: UnitContext, unit) -> dict:

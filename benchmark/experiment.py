@@ -43,7 +43,6 @@ from benchmark import cache as cache_mod
 from benchmark import config as config_mod
 from benchmark.data.schema import BadInputError
 from benchmark.executors import EXECUTORS
-from benchmark.stages.windows import max_window
 from benchmark.store import REPO_ROOT, atomic_write_json
 from learners.training import DEVICES
 
@@ -78,7 +77,7 @@ def enumerate_units(cfg: dict, dataset=None) -> list[Unit]:
     ds = dataset or datasets.get(cfg["dataset"])
     splits = ds.split_names(cfg)
     default = ds.default_split(cfg)
-    s0 = float(cfg["twin"]["noise_scale"])
+    s0 = float(ds.base_variant(cfg))
     units: list[Unit] = []
     for split in splits:
         for task in cfg["tasks"]:
@@ -152,6 +151,7 @@ class Runner:
         self.n_cached = 0  # units read from the cache (resumed) rather than computed in this run
         self.n_failed = 0
         self._robot = None
+        self._ctx = None
 
     @property
     def robot(self):
@@ -162,12 +162,24 @@ class Runner:
 
     @property
     def trace_split(self) -> str:
-        split = self.cfg["traces"]["split"]
-        return split if split in self.dataset.split_names(self.cfg) else self.dataset.default_split(self.cfg)
+        return self.context().trace_split
 
     @staticmethod
     def code_version(sources: tuple[str, ...] = cache_mod.UNIT_SOURCES) -> str:
         return cache_mod.code_version(tuple(sources))
+
+    def context(self):
+        """The :class:`~benchmark.stages.context.RunContext` the stages (and the units' workers) receive."""
+        from benchmark import executors
+        from benchmark.stages.context import RunContext
+
+        ctx = self._ctx
+        splits, ids = getattr(self, "splits", None), getattr(self, "data_ids", None)
+        if ctx is None or ctx.splits is not splits or ctx.data_ids is not ids:
+            ctx = self._ctx = RunContext(
+                cfg=self.cfg, dataset=self.dataset, splits=splits, data_ids=ids, out=self.out, log=self.log,
+                resume=self.resume, numerics=executors.numerics(executors.unit_threads(self.cfg)), _robot=self._robot)
+        return ctx
 
     # --- stage timing --------------------------------------------------------------------------------------------
     def _stage(self, name: str, fn, *args, **kw):
@@ -179,19 +191,11 @@ class Runner:
 
     # --- units -----------------------------------------------------------------------------------------------------
     def unit_ident(self, unit: Unit) -> dict:
-        """Everything that decides a unit's fit and predictions (its cache key); not the metrics nor the detector,
-        which score the stored predictions (:mod:`benchmark.stages.score`)."""
-        from benchmark import executors
-        from benchmark.stages.units import predictor_options
-
-        training = {k: v for k, v in self.cfg["training"].items() if k != "progress"}
-        return {"unit": unit.key(), "training": training, "data": self.data_ids[unit.noise_scale],
-                "w_max": max_window(self.cfg), "cutoff_hz": self.dataset.cutoff_hz(self.cfg),
-                "code": self.code_version(), "options": predictor_options(self.cfg, unit.predictor),
-                "numerics": executors.numerics(executors.unit_threads(self.cfg))}
+        """The unit's cache key (:meth:`benchmark.stages.context.RunContext.unit_ident`)."""
+        return self.context().unit_ident(unit)
 
     def unit_path(self, unit: Unit) -> Path:
-        return self.out / "units" / f"{config_mod.config_hash(self.unit_ident(unit))}.json"
+        return self.context().unit_path(unit)
 
     def _finish(self, unit: Unit, rec: dict, bar) -> dict:
         if rec.get("status") == "failed":
@@ -203,19 +207,13 @@ class Runner:
 
             outs = rec.get(OUTPUTS) or {}
             mae = float(np.abs(outs["pred"] - outs["y"]).mean(axis=0).sum()) if outs else float("nan")
-            rec = score_stage.store(self, unit, rec)
+            rec = score_stage.store(self.context(), unit, rec)
             cache_mod.save_checked(self.unit_path(unit), self.unit_ident(unit), rec)
             self.log(f"unit done: {unit.label()} [{rec.get('status')}] sum MAE "
                      f"{mae:.3f} Nm in {rec.get('wall_s', 0.0):.1f} s")
         bar.update(1)
         bar.set_postfix_str(f"failed {self.n_failed}")
         return rec
-
-    def context(self):
-        from benchmark.executors import UnitContext
-
-        return UnitContext(cfg=self.cfg, dataset=self.dataset, splits=self.splits, data_ids=self.data_ids,
-                           trace_split=self.trace_split, _robot=self._robot)
 
     def load_unit(self, unit: Unit) -> dict | None:
         """The unit's stored record when it and the files it names are whole (:mod:`benchmark.artifacts`); else
@@ -289,33 +287,37 @@ class Runner:
         self.out.mkdir(parents=True, exist_ok=True)
         results: dict = {"dataset": self.dataset.describe()}
         self.check_inputs()
-        summ = self.dataset.summary(self)
+        ctx = self.context()
+        summ = self.dataset.summary(self.cfg)
         if summ:
             results["dataset_summary"] = summ
+        design = None
         if self.cfg["excitation"]["enabled"]:
-            results["excitation"] = self._stage("excitation", ident_stage.excitation_stage, self)
+            results["excitation"], design = self._stage("excitation", ident_stage.excitation_stage, ctx)
         if self.cfg["identification"]["enabled"]:
-            results["identification"] = self._stage("identification", ident_stage.identification_stage, self)
+            results["identification"] = self._stage("identification", ident_stage.identification_stage, ctx,
+                                                    design)
         units = enumerate_units(self.cfg, self.dataset)
         self.log(f"{len(units)} units of work ({sum(u.group == 'main' for u in units)} for the main tables)")
         records = self._stage("predictors", self.run_units, units)
-        records = self._stage("scoring", score_stage.score_records, self, units, records)
+        records = self._stage("scoring", score_stage.score_records, ctx, units, records)
         results["records"] = records
-        results["noise_floor"] = tabulate.noise_floors(self)
+        results["noise_floor"] = tabulate.noise_floors(ctx)
         # the earlier run's results.json stays until this run has every unit; the tables and the report are
         # rewritten from here on, so it goes now (never a stale result beside new tables) and comes back whole
         (self.out / "results.json").unlink(missing_ok=True)
-        self._stage("tables", tabulate.tables_stage, self, results)
+        self._stage("tables", tabulate.tables_stage, ctx, results)
         if self.cfg["detection"]["enabled"]:
             from benchmark.stages import detection as detection_stage
 
-            results["detection"] = self._stage("detection", detection_stage.detection_stage, self, results)
-        results["traces"] = self._stage("traces", tabulate.traces_stage, self, records)
-        results["summary"] = summary_stage.write_summary(self, results)
+            results["detection"] = self._stage("detection", detection_stage.detection_stage, ctx, results)
+        results["traces"] = self._stage("traces", tabulate.traces_stage, ctx, records)
+        results["summary"] = summary_stage.write_summary(ctx, results)
         results["run"] = {
             "profile": self.cfg["profile"], "dataset": self.cfg["dataset"], "simulated": self.simulated,
             "label": self.dataset.label, "config": self.cfg, "config_hash": config_mod.config_hash(self.cfg),
-            "seeds": self.cfg["seeds"], "window": self.cfg["window"], "filters": self.cfg["accel_filter"],
+            "seeds": self.cfg["seeds"], "window": self.cfg["window"], "base_variant": ctx.base_variant,
+            "filters": self.cfg["accel_filter"],
             "started": started, "machine": machine_info(), "versions": versions(), "executor": self.executor,
             "code_version": self.code_version(), "stage_times": self.stage_times,
             "wall_s": time.perf_counter() - t_start, "units_total": len(records), "units_cached": self.n_cached,

@@ -13,7 +13,7 @@
   ``--cutoff-hz`` (default 2 Hz, order 2), zero-phase by default (offline identification may look ahead), then the
   difference with the real time stamps.
 * Models: every (method, friction) pair of ``--method`` x ``--friction``; without ``--method`` the identification
-  stage's variants (:data:`benchmark.stages.identification.VARIANTS`). The **prior** row is the URDF's own model:
+  stage's variants (:data:`VARIANTS`). The **prior** row is the URDF's own model:
   its inertial parameters, its ``<dynamics damping friction>`` (viscous [Nm s/rad] + Coulomb [Nm]) and its rotor
   inertia, never fitted.
 * Metrics on the validation samples, per joint: RMSE [Nm] and NRMS = 100 RMSE_j / RMS(tau_j) [%]; over all joints
@@ -54,6 +54,11 @@ ACCEL_PREFIX = "qdd"
 REFERENCE_PREFIX = "tau_"
 METHODS = tuple(_SOLVERS)  # the identification methods (identification.identify.METHODS)
 PRIOR_LABEL = "prior (URDF)"
+#: the identification variants of the identify command and of every identification stage: (label, method, friction)
+VARIANTS: tuple[tuple[str, str, str], ...] = (
+    ("OLS + viscous/Coulomb", "ols", "viscous_coulomb"), ("WLS + viscous/Coulomb", "wls", "viscous_coulomb"),
+    ("LMI (no friction)", "lmi", "none"), ("LMI + viscous/Coulomb", "lmi", "viscous_coulomb"),
+    ("LMI + cubic", "lmi", "cubic"), ("LMI + Stribeck", "lmi", "stribeck"))
 _NUMBERED = re.compile(r"^(.+?)(\d+)$")
 
 
@@ -188,8 +193,6 @@ def prior_torque(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.nd
 def variants_of(methods: Sequence[str] | None, frictions: Sequence[str] | None) -> tuple[tuple[str, str, str], ...]:
     """``(label, method, friction)`` of every method x friction; the identification stage's variants when neither
     is given (a friction list alone applies to LMI)."""
-    from benchmark.stages.identification import VARIANTS
-
     if not methods and not frictions:
         return VARIANTS
     ms = list(methods or ["lmi"])
@@ -199,12 +202,14 @@ def variants_of(methods: Sequence[str] | None, frictions: Sequence[str] | None) 
 
 def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tuple[str, str, str]], *,
                      rotor_inertia: bool = False, moving: bool = True, reference_labels: dict[str, str] | None = None,
-                     log: Callable[[str], object] = print) -> dict:
+                     val_parts: dict[str, np.ndarray] | None = None, log: Callable[[str], object] = print) -> dict:
     """Identify every variant on ``train``, score it with the prior and the reference torques on ``val``.
 
     Returns ``{"n_train", "n_val", "files_train", "files_val", "acceleration_train", "acceleration_val",
     "rest_fraction", "models": {label: entry}, "_models": {label: IdentifiedModel}}``; each entry holds
     ``method``, ``friction``, ``all`` (and ``moving``) :func:`errors`, training residual RMS [Nm] and timing.
+    ``val_parts`` (``{name: boolean row mask of val}``, several validation sets pooled in ``val``): each entry also
+    holds ``parts``, the :func:`errors` of every set.
     """
     from benchmark.data.motion import moving_mask
     from identification.identify import SampleCache, identify
@@ -220,6 +225,8 @@ def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tup
         out = {**kw, "all": errors(pred, val.tau)}
         if mask is not None and mask.any():
             out["moving"] = errors(pred, val.tau, mask)
+        if val_parts:
+            out["parts"] = {name: errors(pred, val.tau, m) for name, m in val_parts.items()}
         return out
 
     prior_rms = np.sqrt(np.mean((prior_torque(robot, train.q, train.qd, train.qdd) - train.tau) ** 2, axis=0))
@@ -281,6 +288,14 @@ def format_report(res: dict, title: str = "") -> str:
         for label, e in rows.items():
             cells = "".join(f"{a:>8.3f} ({b:>3.0f}%)" for a, b in zip(e["rmse"], e["nrms_pct"]))
             lines.append(f"{label:<{width}}{cells}{sum(e['rmse']):>10.3f}{e['rel_pct']:>8.2f}")
+    parts = [p for e in res["models"].values() for p in e.get("parts", {})]
+    if parts:
+        names = list(dict.fromkeys(parts))
+        lines.append("\nvalidation per set: rel = 100 ||e||_F / ||tau||_F [%]")
+        lines.append(f"{'model':<{width}}" + "".join(f"{p[:22]:>24}" for p in names))
+        for label, e in res["models"].items():
+            if "parts" in e:
+                lines.append(f"{label:<{width}}" + "".join(f"{e['parts'][p]['rel_pct']:>24.2f}" for p in names))
     return "\n".join(lines)
 
 

@@ -45,6 +45,7 @@ from benchmark.data.motion import moving_mask, moving_thresholds
 from benchmark.data.preprocess import FILTERS, acceleration
 from benchmark.data.schema import Clip
 from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of
+from benchmark.identify_cli import VARIANTS
 from identification.identify import IdentifiedModel, identify
 from identification.payload import identify_payload
 from identification.robot import from_urdf
@@ -56,17 +57,6 @@ PAYLOAD_PAIR = ("identification_data/ur-20_02_19_14harm50sec.csv",
 PAYLOAD_PAIR_CHECK = ("identification_data/ur-20_02_19_15harm50sec.csv",
                       "identification_data/ur-20_02_19_15harm50secLoad.csv")
 STATED_PAYLOAD_KG = 2.805
-
-#: (label, method, friction) of the validation table
-VARIANTS: tuple[tuple[str, str, str], ...] = (
-    ("OLS + viscous/Coulomb", "ols", "viscous_coulomb"),
-    ("WLS + viscous/Coulomb", "wls", "viscous_coulomb"),
-    ("LMI (no friction)", "lmi", "none"),
-    ("LMI + viscous/Coulomb", "lmi", "viscous_coulomb"),
-    ("LMI + cubic", "lmi", "cubic"),
-    ("LMI + Stribeck", "lmi", "stribeck"),
-)
-
 
 @dataclass
 class Samples:

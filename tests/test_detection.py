@@ -28,19 +28,14 @@ def small_clips():
     return [c for c in clips if c.meta.role == "train"], [c for c in clips if c.meta.role == "test"]
 
 
-class FakeRunner:
-    """What the detection stage reads of a benchmark runner: cfg, dataset, robot, splits, out."""
+def run_context(cfg: dict, split: Split, out: Path):
+    """The :class:`~benchmark.stages.context.RunContext` of a twin run holding one split."""
+    from benchmark.datasets.twin import TwinDataset
+    from benchmark.stages.context import RunContext
+    from identification.robot import cura6
 
-    def __init__(self, cfg: dict, split: Split, out: Path) -> None:
-        from benchmark.datasets.twin import TwinDataset
-        from identification.robot import cura6
-
-        self.cfg = cfg
-        self.dataset = TwinDataset()
-        self.simulated = True
-        self.robot = cura6()
-        self.splits = {float(cfg["twin"]["noise_scale"]): {split.name: split}}
-        self.out = out
+    return RunContext(cfg=cfg, dataset=TwinDataset(), splits={float(cfg["twin"]["noise_scale"]): {split.name: split}},
+                      data_ids={float(cfg["twin"]["noise_scale"]): "tiny"}, out=out, _robot=cura6())
 
 
 def _cfg(**detection) -> dict:
@@ -59,7 +54,7 @@ def _cfg(**detection) -> dict:
 def runner(small_clips, tmp_path_factory):
     train, test = small_clips
     split = Split(name="tiny", train=train[:5], val=train[5:], test=test, val_mode="clip", rule="test split")
-    return FakeRunner(_cfg(), split, tmp_path_factory.mktemp("det"))
+    return run_context(_cfg(), split, tmp_path_factory.mktemp("det"))
 
 
 # --- injection -------------------------------------------------------------------------------------------------
@@ -196,8 +191,7 @@ def test_evaluate_unit_runs_on_the_executors_unit_context(runner):
     from benchmark.experiment import Unit
     from learners.registry import make
 
-    ctx = UnitContext(cfg=runner.cfg, dataset=runner.dataset, splits=runner.splits, data_ids={1.0: "tiny"},
-                      trace_split="tiny")
+    ctx = UnitContext(cfg=runner.cfg, dataset=runner.dataset, splits=runner.splits, data_ids={1.0: "tiny"})
     sp = runner.splits[1.0]["tiny"]
     obj = make("persistence").fit(trimmed_windows(sp.train, 16, "forecast", "causal", W_MAX, 2.0))
     unit = Unit("main", "tiny", "forecast", "persistence", 0, 16, 1.0, "causal")

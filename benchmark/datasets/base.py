@@ -1,28 +1,78 @@
-"""The dataset protocol: what the benchmark run needs to know about a dataset, in one class per dataset.
+"""The dataset protocol: what a dataset knows, and nothing of what the stages do with it (benchopt's contract).
 
-A dataset plugin (one module in :mod:`benchmark.datasets`, one line in its ``REGISTRY``) answers:
+A dataset plugin (one module in :mod:`benchmark.datasets`, one line in its ``REGISTRY``) provides data; the stages
+(:mod:`benchmark.stages`) do the work and never receive anything but data from it. It answers:
 
-* ``name``, ``simulated`` and ``label`` (how every table and figure names the data's origin);
+* ``name``, ``simulated`` and ``label`` (how every table and figure names the data's origin), ``config_section``
+  (its own typed settings section of the config, checked by ``check_config``);
 * ``robot(cfg)``: the *nominal* model the classical predictors start from (never a simulator's truth);
-* ``variants(cfg)``: the noise scales the run needs (only a simulator has more than its default);
+* ``variants(cfg)`` and ``base_variant(cfg)``: the noise scales the run needs and the one of the main tables (only a
+  simulator has more than one; recorded data is 1.0, "as recorded");
 * ``load(cfg, scale, log)``: the splits (``{name: Split}``, raw clips, train/validation/test) and an id of the data
   (a hash of everything that decides the clips);
 * ``split_names(cfg)``, ``split_title(name)``, ``default_split(cfg)``: names and captions of the splits;
-* ``rate_hz(cfg)``: sample rate [Hz];
-* ``identification(runner)``: the identification stage on the dataset's identification and validation runs
-  (returns ``{"title", "text", "validation", ...}``);
-* ``summary(runner)``: an optional plain-text summary for the report;
-* ``noise_free_torque(clip)``: the noise-free torque of a clip where the dataset knows it (a simulator), else None;
-* ``cutoff_hz(cfg)``: the acceleration filter's cut-off for this dataset.
+* ``rate_hz(cfg)``: sample rate [Hz]; ``cutoff_hz(cfg)``: the acceleration filter's cut-off for this dataset;
+* ``identification_runs(cfg, splits, excitation, log)``: the :class:`IdentificationRuns` of the identification stage
+  (:mod:`benchmark.stages.identification`, one stage for every dataset): the runs to identify on, the named
+  validation sets, payload pairs, and the lines that describe them;
+* ``contact_recordings(cfg, rate_hz, log)``: real contact recordings for the detection stage, where it has them;
+* ``summary(cfg)``: an optional plain-text summary of the loaded data for the report;
+* ``noise_free_torque(clip)``: the noise-free torque of a clip where the dataset knows it (a simulator), else None.
 
-Nothing outside :mod:`benchmark.datasets` branches on a dataset's name.
+Nothing outside :mod:`benchmark.datasets` branches on a dataset's name or reads a dataset's config section.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class PayloadPair:
+    """An unloaded and a loaded run of the same trajectory (raw clips), for the payload estimate."""
+
+    label: str
+    unloaded: Any  # benchmark.data.schema.Clip
+    loaded: Any
+    known_kg: float | None = None  # the payload as stated (or simulated) [kg]; None: unknown
+    known_text: str = "stated"  # how the reference is named in the text ("stated", "true")
+
+
+@dataclass(frozen=True)
+class ContactRecordings:
+    """Recordings with real contacts (pushes on the arm) at the run's rate, and their labelled episodes."""
+
+    clips: list  # benchmark.data.schema.Clip, at the run's rate
+    files: list[str]  # file name of each clip (the labels' episodes name them)
+    labels: Any  # benchmark.detection.labels.PushLabels (``episodes``, ``to_dict()``)
+    label: str  # the data's label (MEASURED / SIMULATED)
+
+
+@dataclass(frozen=True)
+class IdentificationRuns:
+    """What the identification stage identifies on and validates on, as the dataset provides it.
+
+    ``train``: raw clips (:class:`benchmark.data.schema.Clip`; a clip with ``qdd`` columns uses them as its
+    acceleration), concatenated for the fit; ``validation``: named sets of clips never used for fitting (several sets
+    are pooled and also scored one by one); the acceleration of the others is ``filter`` Butterworth at
+    ``cutoff_hz`` [Hz] + difference. ``reference_labels``: the table label of each reference torque column group
+    (``tau_<name>``) the validation clips hold. ``header`` and ``notes`` open the stage's text, ``footer`` closes it.
+    """
+
+    title: str
+    train: list
+    validation: dict[str, list]
+    header: str
+    cutoff_hz: float
+    filter: str = "zero_phase"
+    rotor_inertia: bool = False
+    reference_labels: dict[str, str] = field(default_factory=dict)
+    payload: tuple[PayloadPair, ...] = ()
+    notes: tuple[str, ...] = ()
+    footer: tuple[str, ...] = ()
 
 
 class Dataset:
@@ -54,12 +104,19 @@ class Dataset:
     def rate_hz(self, cfg: dict) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def identification(self, runner) -> dict:  # pragma: no cover - abstract
+    def identification_runs(self, cfg: dict, splits: dict, excitation=None,
+                            log=print) -> IdentificationRuns:  # pragma: no cover - abstract
+        """The identification stage's input; ``splits``: the loaded splits of the base variant, ``excitation``:
+        the run's optimised excitation (:class:`identification.excitation.ExcitationResult`) or None."""
         raise NotImplementedError
 
     # --- defaults -----------------------------------------------------------------------------------------------
+    def base_variant(self, cfg: dict) -> float:
+        """The noise scale of the main tables: 1.0, the data as recorded."""
+        return 1.0
+
     def variants(self, cfg: dict) -> list[float]:
-        return [float(cfg["twin"]["noise_scale"])]
+        return [self.base_variant(cfg)]
 
     def default_split(self, cfg: dict) -> str:
         return self.split_names(cfg)[0]
@@ -68,7 +125,12 @@ class Dataset:
         """``(table number, title)`` of a split; number "" where the paper has no table for it."""
         return "", name
 
-    def summary(self, runner) -> str | None:
+    def summary(self, cfg: dict) -> str | None:
+        """A plain-text summary of the loaded data (called after :meth:`load`), or None."""
+        return None
+
+    def contact_recordings(self, cfg: dict, rate_hz: float, log=print) -> ContactRecordings | None:
+        """Real contact recordings (pushes on the arm) at ``rate_hz`` for the detection stage, or None."""
         return None
 
     def noise_free_torque(self, clip) -> np.ndarray | None:

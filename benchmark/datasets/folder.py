@@ -20,7 +20,7 @@ every error names the manifest file and the key.
   instead of differentiating, for the identification stage and for every predictor's windows (such a clip enters
   its split already prepared, :class:`benchmark.data.preprocess.Prepared`, so the unit's filter does not apply to
   it); the run's log, the summary and the identification text say so.
-* **Identification stage**: every variant of :data:`benchmark.stages.identification.VARIANTS` on the
+* **Identification stage**: every variant of :data:`benchmark.identify_cli.VARIANTS` on the
   ``identification`` clips, validated on the ``validation`` clips, beside the URDF's own model (the prior row); the
   core is :mod:`benchmark.identify_cli`. Without identification clips the default split's training clips are used
   (and its test clips without validation clips); the text says so.
@@ -47,9 +47,8 @@ import numpy as np
 
 from benchmark.data.splits import REGIMES, VAL_MODES
 from benchmark.data.store import config_hash
-from benchmark.datasets.base import Dataset
+from benchmark.datasets.base import Dataset, IdentificationRuns
 from benchmark.errors import ConfigError
-from benchmark.store import atomic_write_json
 
 MANIFEST_NAMES = ("dataset.json", "dataset.toml")
 ROLES = ("train", "test", "identification", "validation")
@@ -664,7 +663,7 @@ class FolderDataset(Dataset):
         """Enough identification samples for every variant of the identification stage (``BadInputError``
         naming the clips' files otherwise), checked with the dataset, before any stage runs."""
         from benchmark.data.schema import BadInputError
-        from benchmark.stages.identification import VARIANTS
+        from benchmark.identify_cli import VARIANTS
         from identification.friction import friction_model
         from identification.identify import Layout
         from identification.regressor import DEFAULT_COULOMB_EPS
@@ -748,13 +747,13 @@ class FolderDataset(Dataset):
                "val_by": {n: s.val_mode for n, s in splits.items()}}
         return splits, config_hash(key)
 
-    def summary(self, runner) -> str | None:
+    def summary(self, cfg: dict) -> str | None:
         from benchmark.data.summary import describe_clips
 
         m = self.manifest
-        robot = runner.robot
-        clips = self.clips(runner.log)
-        cut = self.cutoff_hz(runner.cfg)
+        robot = self.robot(cfg)
+        clips = self.clips()
+        cut = self.cutoff_hz(cfg)
         lines = [f"{self.label}: dataset folder {self.root} (manifest {m.file.name})"]
         if m.description:
             lines.append(m.description)
@@ -780,32 +779,18 @@ class FolderDataset(Dataset):
         return "\n".join(lines)
 
     # --- identification ------------------------------------------------------------------------------------------
-    def identification(self, runner) -> dict:
-        """Every variant on the identification clips, validated on the validation clips, beside the prior."""
-        from benchmark.identify_cli import format_report, identify_samples, jsonable, samples_of
-        from benchmark.stages.identification import VARIANTS
-
-        cfg = runner.cfg
+    def identification_runs(self, cfg: dict, splits: dict, excitation=None, log=print) -> IdentificationRuns:
+        """The identification clips, validated on the validation clips (the roles; else the default split's
+        training and test clips, and the text says so)."""
         m = self.manifest
-        clips = self.clips(runner.log)
-        robot = runner.robot
         cut = self.cutoff_hz(cfg)
-        ident, valid, notes = self._identification_clips(cfg, clips)
+        ident, valid, notes = self._identification_clips(cfg, self.clips(log))
         if m.resample_hz is not None:
             notes.append(f"every clip resampled from {m.rate_hz:g} Hz to {m.resample_hz:g} Hz ({RESAMPLE_TEXT})")
-        train = samples_of(ident, "zero_phase", cut)
-        val = samples_of(valid, "zero_phase", cut)
-        header = [f"{self.label}. Identification on the identification clips, validation on the validation clips "
+        header = (f"{self.label}. Identification on the identification clips, validation on the validation clips "
                   f"(never used for fitting); acceleration zero-phase {cut:g} Hz where no qdd columns are given; the "
-                  "prior row is the URDF's own model (inertias, <dynamics> friction), never fitted."]
-        header += notes
-        res = identify_samples(robot, train, val, VARIANTS, moving=True, log=runner.log,
-                               reference_labels={"tau_true": "tau_true (noise-free)"})
-        text = "\n".join(header) + "\n" + format_report(res)
-        runner.log(text)
-        validation = {k: {"rmse": e["all"]["rmse"], "rel_rmse_pct": e["all"]["nrms_pct"],
-                          "rel_pct": e["all"]["rel_pct"]} for k, e in res["models"].items()}
-        out = {"title": f"Identification on {m.name} ({'SIMULATED' if self.simulated else 'MEASURED'})",
-               "text": text, "validation": validation, "models": jsonable(res)["models"]}
-        atomic_write_json(runner.out / "identification.json", {**out, "raw": jsonable(res)})
-        return out
+                  "prior row is the URDF's own model (inertias, <dynamics> friction), never fitted.")
+        return IdentificationRuns(
+            title=f"Identification on {m.name} ({'SIMULATED' if self.simulated else 'MEASURED'})", train=ident,
+            validation={"validation": valid}, header=header, cutoff_hz=cut,
+            reference_labels={"tau_true": "tau_true (noise-free)"}, notes=tuple(notes))

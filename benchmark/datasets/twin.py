@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import fields
 
 import numpy as np
 
 from benchmark.data.store import config_hash
-from benchmark.datasets.base import Dataset
+from benchmark.datasets.base import Dataset, IdentificationRuns, PayloadPair
 from benchmark.errors import ConfigError
-from benchmark.store import atomic_write_json
 
 
 class TwinDataset(Dataset):
@@ -72,7 +70,7 @@ class TwinDataset(Dataset):
         return cura6()
 
     def variants(self, cfg: dict) -> list[float]:
-        scales = [float(cfg["twin"]["noise_scale"])]
+        scales = [self.base_variant(cfg)]
         if cfg["noise_sweep"]["enabled"]:
             scales += [float(s) for s in cfg["noise_sweep"]["scales"]]
         return sorted(set(scales))
@@ -104,76 +102,51 @@ class TwinDataset(Dataset):
         splits = {k: v for k, v in sp.items() if k in cfg["splits"]}
         log(f"twin x{scale:g} noise: {len(clips)} clips (SIMULATED); "
             + "; ".join(v.describe() for v in splits.values()))
-        if scale == float(cfg["twin"]["noise_scale"]):
+        if scale == self.base_variant(cfg):
             self._clips, self._tc = clips, tc
         return splits, config_hash({"twin": tc.key(), "split": so})
 
     def noise_free_torque(self, clip) -> np.ndarray | None:
         return clip.extra.get("tau_true")
 
-    def summary(self, runner) -> str | None:
+    def base_variant(self, cfg: dict) -> float:
+        return float(cfg["twin"]["noise_scale"])
+
+    def summary(self, cfg: dict) -> str | None:
         from benchmark.data.twin import twin_summary
 
         return twin_summary(self._clips, self._tc)
 
     # --- identification on the twin's own excitation runs ----------------------------------------------------------
-    def identification(self, runner) -> dict:
-        """Simulate the excitation run (and a loaded copy), identify every variant, validate on the test clips of
-        each split, estimate the payload."""
-        from benchmark.data.preprocess import prepare
+    def identification_runs(self, cfg: dict, splits: dict, excitation=None, log=print) -> IdentificationRuns:
+        """The excitation run simulated (``identification.periods`` periods of the optimised Fourier trajectory, a
+        random feasible one without the excitation stage) with no payload, and a loaded copy for the payload;
+        validation on each split's test clips (payload unknown to the model)."""
         from benchmark.data.twin import simulate_trajectory, true_plant
-        from benchmark.stages.identification import VARIANTS, format_identification, identify_variant
-        from identification.payload import identify_payload
 
-        cfg = runner.cfg
         idc = cfg["identification"]
         tc = self._tc
         plant = true_plant(tc)
-        robot = runner.robot
-        cutoff = self.cutoff_hz(cfg)
-        exc = getattr(runner, "excitation", None)
-        if exc is None:
+        optimised = excitation is not None
+        if excitation is None:
             from identification.excitation import random_feasible_trajectory
 
-            traj = random_feasible_trajectory(robot, harmonics=cfg["excitation"]["harmonics"], rng=0)
-            sample, period = traj.sample, traj.period_s
-        else:
-            sample, period = exc.sample, exc.period_s
-        t = np.arange(int(idc["periods"] * period * tc.rate_hz)) / tc.rate_hz
-        q, qd, qdd = sample(t)
-        runs = {m: prepare(simulate_trajectory(tc, plant, t, q, qd, qdd, payload_kg=m, seed=k), filter="zero_phase",
-                           cutoff_hz=cutoff)
-                for k, m in enumerate((0.0, float(idc["payload_kg"])))}
-        run0 = runs[0.0]
-        test_sets = {name: [prepare(c, filter="zero_phase", cutoff_hz=cutoff) for c in sp.test]
-                     for name, sp in runner.splits[float(cfg["twin"]["noise_scale"])].items()}
-        header = ["SIMULATED data (CURA6 twin). Identification on the twin's own excitation run "
-                  f"({idc['periods']} periods of the optimised Fourier trajectory, {len(t)} samples at "
-                  f"{tc.rate_hz:g} Hz, no payload, zero-phase {cutoff:g} Hz acceleration); validation on each split's "
-                  "test clips (payload unknown to the model). Error = MAE / max |tau| of the joint in the split [%]; "
-                  "RMS = RMSE / RMS torque [%]; rel = 100 ||e||_F / ||tau||_F."]
-        models, validation = {}, {}
-        for label, method, fric in VARIANTS:
-            t0 = time.perf_counter()
-            entry, val = identify_variant(robot, run0, method, fric, test_sets)
-            entry["fit_s"] = time.perf_counter() - t0
-            models[label], validation[label] = entry, val
-        lines = header + [""] + format_identification(models, robot.n)
-        true_masses = [plant.robot.model.inertias[j].mass for j in range(1, robot.n + 1)]
-        lines.append("true link masses [kg] (twin ground truth) " + " ".join(f"{x:.2f}" for x in true_masses))
+            excitation = random_feasible_trajectory(self.robot(cfg), harmonics=cfg["excitation"]["harmonics"], rng=0)
+        t = np.arange(int(idc["periods"] * excitation.period_s * tc.rate_hz)) / tc.rate_hz
+        q, qd, qdd = excitation.sample(t)
         p_kg = float(idc["payload_kg"])
-        runl = runs[p_kg]
-        est = identify_payload(robot, (run0.q, run0.qd, run0.qdd, run0.tau), (runl.q, runl.qd, runl.qdd, runl.tau),
-                               friction="viscous_coulomb")
-        lines.append(f"payload from a loaded and an unloaded run of the same trajectory: {est.mass:.3f} +- "
-                     f"{est.mass_se:.3f} kg (true {p_kg:g} kg, {100 * (est.mass / p_kg - 1):+.1f}%), com "
-                     f"[{', '.join(f'{x:.3f}' for x in est.com)}] m")
-        text = "\n".join(lines)
-        runner.log(text)
-        res = {"title": "Identification on the twin's excitation run (SIMULATED)", "text": text,
-               "validation": validation, "models": models,
-               "payload": {"mass_kg": est.mass, "mass_se_kg": est.mass_se, "true_kg": p_kg,
-                           "com_m": est.com.tolist()}}
-        atomic_write_json(runner.out / "identification.json", res)
-        return res
-
+        runs = [simulate_trajectory(tc, plant, t, q, qd, qdd, payload_kg=m, seed=k) for k, m in enumerate((0.0, p_kg))]
+        cut = self.cutoff_hz(cfg)
+        header = (f"{self.label}. Identification on the twin's own excitation run ({idc['periods']} periods of the "
+                  f"{'optimised' if optimised else 'random feasible'} Fourier trajectory, {len(t)} "
+                  f"samples at {tc.rate_hz:g} Hz, no payload, zero-phase {cut:g} Hz acceleration); validation on "
+                  "each split's test clips, pooled and per split (payload unknown to the model); the prior row is "
+                  "the nominal model; tau_true is the twin's noise-free torque.")
+        masses = [plant.robot.model.inertias[j].mass for j in range(1, plant.robot.n + 1)]
+        return IdentificationRuns(
+            title="Identification on the twin's excitation run (SIMULATED)", train=[runs[0]],
+            validation={name: list(sp.test) for name, sp in splits.items()}, header=header, cutoff_hz=cut,
+            reference_labels={"tau_true": "tau_true (noise-free)"},
+            payload=(PayloadPair("loaded vs unloaded run of the excitation trajectory", runs[0], runs[1], p_kg,
+                                 "true"),),
+            footer=("true link masses [kg] (twin ground truth) " + " ".join(f"{x:.2f}" for x in masses),))

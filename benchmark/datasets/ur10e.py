@@ -22,10 +22,11 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from benchmark.data.store import config_hash
-from benchmark.datasets.base import Dataset
+from benchmark.datasets.base import ContactRecordings, Dataset, IdentificationRuns, PayloadPair
 from benchmark.errors import ConfigError
-from benchmark.store import atomic_write_json
 
 #: the regime splits (``ur10e.splits``) -> their title
 SPLITS = {
@@ -115,23 +116,16 @@ class UR10eDataset(Dataset):
 
     def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:
         from benchmark.data.splits import Split, train_validation
-        from benchmark.data.ur10e import load_ur10e_csv_report, payload_of
+        from benchmark.data.ur10e import payload_of
         from benchmark.ur10e_identification import VALIDATION_FILE, identification_files
 
         root = self.root(cfg)
         if not root.is_dir():
             raise FileNotFoundError(f"UR10e data folder not found: {root} (see README 'Real data')")
-        gains = self.gains(cfg)
         step = int(cfg["ur10e"]["decimate"])
 
         def one(p: Path, role: str):
-            clip, report = load_ur10e_csv_report(p, repair=True, gains=gains)
-            if report.dropped_rows:
-                log(str(report))
-            sl = slice(0, None, step)
-            return replace(clip, t=clip.t[sl], q=clip.q[sl], qd=clip.qd[sl], current=clip.current[sl],
-                           tau=clip.tau[sl], extra={k: v[sl] for k, v in clip.extra.items()},
-                           meta=replace(clip.meta, role=role))
+            return self._clip(cfg, p, log, step=step, role=role)
 
         from benchmark.data.splits import fold_splits
 
@@ -165,18 +159,65 @@ class UR10eDataset(Dataset):
             log(sp.describe())
         return splits, config_hash({"ur10e": cfg["ur10e"], "root": str(root.resolve()), "val_by": by})
 
-    def identification(self, runner) -> dict:
-        from benchmark.ur10e_identification import format_table, run
+    def _clip(self, cfg: dict, path: Path, log=print, step: int = 1, role: str = ""):
+        """One recording, repaired (every dropped row reported through ``log``), torque = gain x current, every
+        ``step``-th sample."""
+        from benchmark.data.ur10e import load_ur10e_csv_report
 
-        cfg = runner.cfg
-        res = run(root=self.root(cfg), gains=cfg["ur10e"]["gains"], log=runner.log)
-        res.pop("_models", None)
-        validation = {k: {"rmse": v["all"]["rmse"], "rel_rmse_pct": v["all"]["rel_pct"]}
-                      for k, v in res["models"].items()}
-        text = "MEASURED data (UR10e).\n" + format_table(res)
-        if "payload" in res:
-            text += "\n" + "\n".join(f"payload ({k} gains): {v['mass_kg']:.3f} +- {v['mass_se_kg']:.3f} kg "
-                                     f"(stated 2.805 kg, {v['error_pct']:+.1f}%)" for k, v in res["payload"].items())
-        out = {"title": "UR10e identification (MEASURED)", "text": text, "validation": validation}
-        atomic_write_json(runner.out / "identification.json", {**out, "raw": res})
-        return out
+        clip, report = load_ur10e_csv_report(path, repair=True, gains=self.gains(cfg))
+        if report.dropped_rows:
+            log(str(report))
+        if step == 1 and not role:
+            return clip
+        sl = slice(0, None, step)
+        return replace(clip, t=clip.t[sl], q=clip.q[sl], qd=clip.qd[sl], current=clip.current[sl],
+                       tau=clip.tau[sl], extra={k: v[sl] for k, v in clip.extra.items()},
+                       meta=replace(clip.meta, role=role) if role else clip.meta)
+
+    def identification_runs(self, cfg: dict, splits: dict, excitation=None, log=print) -> IdentificationRuns:
+        """Every unloaded excitation run at the full 100 Hz; validation on the point-to-point run (never fitted);
+        reflected rotor inertia; the vendor's ``tau_des`` as a reference row; the payload from the 14-harmonic
+        unloaded/loaded pair (the 15-harmonic pair as a cross-check)."""
+        from benchmark.ur10e_identification import (
+            PAYLOAD_PAIR,
+            PAYLOAD_PAIR_CHECK,
+            STATED_PAYLOAD_KG,
+            VALIDATION_FILE,
+            identification_files,
+        )
+
+        root = self.root(cfg)
+        if not root.is_dir():
+            raise FileNotFoundError(f"UR10e data folder not found: {root} (see README 'Real data')")
+        files = identification_files(root)
+        cut = self.cutoff_hz(cfg)
+        gains = cfg["ur10e"]["gains"]
+        pairs = tuple(PayloadPair(f"{Path(b).stem} vs {Path(a).stem} (gains {gains})" + (", cross-check" if k else ""),
+                                  self._clip(cfg, root / a, log), self._clip(cfg, root / b, log), STATED_PAYLOAD_KG)
+                      for k, (a, b) in enumerate((PAYLOAD_PAIR, PAYLOAD_PAIR_CHECK)))
+        header = (f"{self.label}. Identification on the {len(files)} unloaded excitation runs (100 Hz, torque = "
+                  f"{gains} gains x current, zero-phase {cut:g} Hz acceleration, reflected rotor inertia); "
+                  f"validation on {Path(VALIDATION_FILE).name}, never used for fitting; the prior row is the URDF's "
+                  "own model; 'vendor tau_des' is the controller's own model (rigid body + rotor, no friction).")
+        return IdentificationRuns(
+            title="UR10e identification (MEASURED)", train=[self._clip(cfg, f, log) for f in files],
+            validation={"point-to-point": [self._clip(cfg, root / VALIDATION_FILE, log)]}, header=header,
+            cutoff_hz=cut, rotor_inertia=True, reference_labels={"tau_des": "vendor tau_des"}, payload=pairs)
+
+    def contact_recordings(self, cfg: dict, rate_hz: float, log=print) -> ContactRecordings | None:
+        """The push recordings of ``collision/`` at ``rate_hz`` (every k-th sample) with their labels
+        (:func:`benchmark.detection.labels.push_labels`, the run's gain set); None where the folder has none."""
+        from benchmark.detection.labels import collision_files, push_labels
+
+        root = self.root(cfg)
+        files = collision_files(root)
+        if not files:
+            return None
+        labels = push_labels(root, cfg["ur10e"]["gains"])
+        clips = []
+        for f in files:
+            clip = self._clip(cfg, f, lambda *a: None)
+            native = 1.0 / float(np.median(np.diff(clip.t)))
+            clips.append(self._clip(cfg, f, lambda *a: None, step=max(1, int(round(native / rate_hz))),
+                                    role="test"))
+        return ContactRecordings(clips=clips, files=[f.name for f in files], labels=labels, label=self.label)

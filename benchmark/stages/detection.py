@@ -157,85 +157,74 @@ def _set_data(clips: list, w_max: int, rate_hz: float, true_of) -> SetData:
                    ext=np.concatenate(ex), moving=np.concatenate(mv))
 
 
-def split_data(runner, split: str, noise_scale: float | None = None) -> SplitData:
-    """The contact-free validation and contact-injected test data of ``split`` (cached on the runner)."""
-    cfg = runner.cfg
+def split_data(ctx, split: str, noise_scale: float | None = None) -> SplitData:
+    """The contact-free validation and contact-injected test data of ``split`` (cached on the ctx)."""
+    cfg = ctx.cfg
     dc = detection_config(cfg)
-    s = float(cfg["twin"]["noise_scale"]) if noise_scale is None else float(noise_scale)
+    s = ctx.base_variant if noise_scale is None else float(noise_scale)
     key = (s, split, repr(dc))
-    cache = runner.__dict__.setdefault("_detection_splits", {})
+    cache = ctx.memo.setdefault("detection_splits", {})
     if key in cache:
         return cache[key]
-    sp = runner.splits[s][split]
-    rate = float(runner.dataset.rate_hz(cfg))
+    sp = ctx.splits[s][split]
+    rate = float(ctx.dataset.rate_hz(cfg))
     w_max = max_window(cfg)
     m = int(dc["smoothing_samples"])
     guard = max(int(round(dc["guard_s"] * rate)), w_max + m)
     grace = max(int(round(dc["grace_s"] * rate)), 1)
     merge = max(int(round(dc["merge_s"] * rate)), 1)
     spec = ContactSpec.from_config(dc["contacts"])
-    gain = getattr(runner.robot, "drive_gain", None)
+    gain = getattr(ctx.robot, "drive_gain", None)
     inj = inject(list(sp.test), spec, rate, first=w_max + int(round(spec.gap_s[0] * rate)), guard=guard,
                  gain=gain)
-    true_of = runner.dataset.noise_free_torque
+    true_of = ctx.dataset.noise_free_torque
     val = _set_data(list(sp.val), w_max, rate, true_of)
     test = _set_data(inj.clips, w_max, rate, true_of)
     free = free_mask(test.rows, inj.contacts, guard)
     data = SplitData(key=key, val=val, test=test, injection=inj, free=free, rate_hz=rate, w_max=w_max, guard=guard,
                      grace=grace, merge=merge)
-    data.pushes = _push_data(runner, rate, w_max)
+    data.pushes = _push_data(ctx, rate, w_max)
     cache[key] = data
     return data
 
 
-# --- UR10e pushes ------------------------------------------------------------------------------------------------
-def _push_source(runner):
-    """``(dataset, cfg, root)`` whose push recordings the run scores, or None (module docstring)."""
-    from benchmark.detection.labels import collision_files
-
-    ds = runner.dataset
-    root_of = getattr(ds, "root", None)
-    if callable(root_of) and hasattr(ds, "gains"):
-        root = Path(root_of(runner.cfg))
-        if collision_files(root):
-            return ds, runner.cfg, root
-    return None
+# --- real contact recordings ---------------------------------------------------------------------------------------
+#: the dataset whose contact recordings the observer alone is scored on when the run's dataset has none
+REFERENCE_CONTACTS = "ur10e"
 
 
-def _load_pushes(ds, cfg: dict, root: Path, rate_hz: float, w_max: int) -> PushData:
-    from dataclasses import replace
+def _contacts(ctx):
+    """The run's dataset's contact recordings at the run's rate (:meth:`~benchmark.datasets.base.Dataset.
+    contact_recordings`), loaded once; None when it has none or ``detection.ur10e_pushes`` is disabled."""
+    if not detection_config(ctx.cfg)["ur10e_pushes"]["enabled"]:
+        return None
+    memo = ctx.memo.setdefault("contact_recordings", {})
+    if "run" not in memo:
+        memo["run"] = ctx.dataset.contact_recordings(ctx.cfg, ctx.dataset.rate_hz(ctx.cfg), ctx.log)
+    return memo["run"]
 
-    from benchmark.data.ur10e import load_ur10e_csv_report
-    from benchmark.detection.labels import collision_files, push_labels
 
-    gains_name = cfg["ur10e"]["gains"]
-    labels = push_labels(root, gains_name)
-    clips, files = [], []
-    for f in collision_files(root):
-        clip, _ = load_ur10e_csv_report(f, repair=True, gains=ds.gains(cfg))
-        native = 1.0 / float(np.median(np.diff(clip.t)))
-        step = max(1, int(round(native / rate_hz)))
-        sl = slice(0, None, step)
-        clips.append(replace(clip, t=clip.t[sl], q=clip.q[sl], qd=clip.qd[sl], current=clip.current[sl],
-                             tau=clip.tau[sl], extra={k: v[sl] for k, v in clip.extra.items()}))
-        files.append(f.name)
+def _push_data_of(rec, rate_hz: float, w_max: int) -> PushData:
+    """:class:`PushData` of contact recordings: the evaluated rows, and the labelled episodes whose onset (less
+    its jitter) comes after the first full window (the others are listed as skipped)."""
+    clips = list(rec.clips)
     sd = _set_data(clips, w_max, rate_hz, lambda c: None)
     eps, skipped = [], []
-    for e in labels.episodes:
-        k = files.index(e.file)
+    for e in rec.labels.episodes:
+        k = rec.files.index(e.file)
         (eps if e.onset_s - e.onset_jitter_s >= clips[k].t[w_max] else skipped).append(e)
-    return PushData(clips=clips, rows=sd.rows, y=sd.y, episodes=eps, skipped=skipped, files=files,
-                    labels=labels.to_dict())
+    return PushData(clips=clips, rows=sd.rows, y=sd.y, episodes=eps, skipped=skipped, files=list(rec.files),
+                    labels=rec.labels.to_dict())
 
 
-def _push_data(runner, rate_hz: float, w_max: int) -> PushData | None:
-    src = _push_source(runner)
-    if src is None or not detection_config(runner.cfg)["ur10e_pushes"]["enabled"]:
+def _push_data(ctx, rate_hz: float, w_max: int) -> PushData | None:
+    rec = _contacts(ctx)
+    if rec is None:
         return None
-    cache = runner.__dict__.setdefault("_detection_pushes", {})
+    cache = ctx.memo.setdefault("detection_pushes", {})
     key = (rate_hz, w_max)
     if key not in cache:
-        cache[key] = _load_pushes(*src, rate_hz, w_max)
+        cache[key] = _push_data_of(rec, rate_hz, w_max)
     return cache[key]
 
 
@@ -327,15 +316,15 @@ def evaluate_residuals(data: SplitData, r_val: np.ndarray, r_test: np.ndarray, d
 
 
 # --- per unit ---------------------------------------------------------------------------------------------------
-def _unit_windows(runner, unit, data: SplitData):
+def _unit_windows(ctx, unit, data: SplitData):
     """Windows of the validation, injected test and push clips for the unit's task/window/filter (the last key is
-    kept on the runner: units are enumerated data-major)."""
+    kept on the ctx: units are enumerated data-major)."""
     key = (data.key, unit.task, unit.window, unit.filter)
-    cached = runner.__dict__.get("_detection_windows")
+    cached = ctx.memo.get("detection_windows")
     if cached is not None and cached[0] == key:
         return cached[1]
-    runner._detection_windows = None
-    w_max, cut = data.w_max, runner.dataset.cutoff_hz(runner.cfg)
+    ctx.memo["detection_windows"] = None
+    w_max, cut = data.w_max, ctx.dataset.cutoff_hz(ctx.cfg)
 
     def wins(clips):
         return trimmed_windows(clips, unit.window, unit.task, unit.filter, w_max, cut)
@@ -345,7 +334,7 @@ def _unit_windows(runner, unit, data: SplitData):
     for ws, sd in ((out[0], data.val), (out[1], data.test)):
         if len(ws) != len(sd.rows) or not np.allclose(ws.y, sd.y, rtol=0, atol=1e-9):
             raise RuntimeError("detection windows are not aligned with the evaluated samples")
-    runner._detection_windows = (key, out)
+    ctx.memo["detection_windows"] = (key, out)
     return out
 
 
@@ -365,12 +354,12 @@ def inputs_ident(cfg: dict) -> dict:
             "code": code_version(DETECTION_SOURCES)}
 
 
-def unit_residuals(runner, unit, pred_obj) -> dict:
+def unit_residuals(ctx, unit, pred_obj) -> dict:
     """The fitted predictor's residuals ``measured - predicted`` [Nm] on the unit's detection windows:
     ``{"val", "test", "push"}`` (``push``: None without push recordings), or ``{"failure": reason}``; never raises."""
     try:
-        data = split_data(runner, unit.split, unit.noise_scale)
-        wv, wt, wp = _unit_windows(runner, unit, data)
+        data = split_data(ctx, unit.split, unit.noise_scale)
+        wv, wt, wp = _unit_windows(ctx, unit, data)
         out = {"val": wv.y - np.asarray(pred_obj.predict(wv), float),
                "test": wt.y - np.asarray(pred_obj.predict(wt), float),
                "push": None if wp is None else wp.y - np.asarray(pred_obj.predict(wp), float)}
@@ -381,39 +370,39 @@ def unit_residuals(runner, unit, pred_obj) -> dict:
         return {"failure": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=6)}
 
 
-def score_unit(runner, unit, resid: dict) -> dict:
+def score_unit(ctx, unit, resid: dict) -> dict:
     """Detection scores (module docstring) of a unit's residuals on its detection windows (:func:`unit_residuals`);
     a failure is recorded, never raised."""
     if "failure" in resid:
         return {"status": "failed", "failure": resid["failure"], "traceback": resid.get("traceback", "")}
     try:
-        dc = detection_config(runner.cfg)
-        data = split_data(runner, unit.split, unit.noise_scale)
+        dc = detection_config(ctx.cfg)
+        data = split_data(ctx, unit.split, unit.noise_scale)
         res = evaluate_residuals(data, resid["val"], resid["test"], dc, resid.get("push"))
-        res["label"] = runner.dataset.label
+        res["label"] = ctx.dataset.label
         return _clean(res)
     except Exception as exc:  # noqa: BLE001 - a unit's detection failure is recorded, the run goes on
         return {"status": "failed", "failure": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=6)}
 
 
-def evaluate_unit(runner, unit, pred_obj) -> dict:
+def evaluate_unit(ctx, unit, pred_obj) -> dict:
     """Detection scores of a fitted predictor: :func:`score_unit` of :func:`unit_residuals`."""
-    return score_unit(runner, unit, unit_residuals(runner, unit, pred_obj))
+    return score_unit(ctx, unit, unit_residuals(ctx, unit, pred_obj))
 
 
 # --- reference detectors ------------------------------------------------------------------------------------------
-def _observer_model(runner, split: str, noise_scale: float, oc: dict):
+def _observer_model(ctx, split: str, noise_scale: float, oc: dict):
     from benchmark.detection.observer import identify_for_observer
 
-    cache = runner.__dict__.setdefault("_detection_models", {})
+    cache = ctx.memo.setdefault("detection_models", {})
     key = (noise_scale, split, repr(oc))
     if key not in cache:
-        sp = runner.splits[noise_scale][split]
-        cache[key] = identify_for_observer(runner.robot, sp.train, method=oc["method"], friction=oc["friction"],
+        sp = ctx.splits[noise_scale][split]
+        cache[key] = identify_for_observer(ctx.robot, sp.train, method=oc["method"], friction=oc["friction"],
                                            rotor_inertia=bool(oc["rotor_inertia"]),
-                                           cutoff_hz=runner.dataset.cutoff_hz(runner.cfg),
-                                           max_samples=runner.cfg["training"].get("max_identification_samples"))
+                                           cutoff_hz=ctx.dataset.cutoff_hz(ctx.cfg),
+                                           max_samples=ctx.cfg["training"].get("max_identification_samples"))
     return cache[key]
 
 
@@ -428,17 +417,17 @@ def _observer_residual(dyn, sd_clips: list, rows: Rows, gain_hz: float) -> np.nd
     return out
 
 
-def observer_detection(runner, split: str, noise_scale: float | None = None) -> dict:
+def observer_detection(ctx, split: str, noise_scale: float | None = None) -> dict:
     """The momentum observer on the model identified on ``split``'s training clips, scored exactly like the
     predictors (same contact-free validation for its thresholds, same injected test samples, same pushes)."""
     from benchmark.detection.observer import dynamics_from_identified
 
     try:
-        dc = detection_config(runner.cfg)
+        dc = detection_config(ctx.cfg)
         oc = dc["observer"]
-        s = float(runner.cfg["twin"]["noise_scale"]) if noise_scale is None else float(noise_scale)
-        data = split_data(runner, split, s)
-        model = _observer_model(runner, split, s, oc)
+        s = ctx.base_variant if noise_scale is None else float(noise_scale)
+        data = split_data(ctx, split, s)
+        model = _observer_model(ctx, split, s, oc)
         dyn = dynamics_from_identified(model)
         g = float(oc["gain_hz"])
         r_val = _observer_residual(dyn, data.val.clips, data.val.rows, g)
@@ -448,45 +437,48 @@ def observer_detection(runner, split: str, noise_scale: float | None = None) -> 
         res["observer"] = {"gain_hz": g, "K_per_s": 2 * math.pi * g, "model": dyn.description,
                            "identified_samples": model.n_samples, "rate_hz": data.rate_hz,
                            "a_per_step": math.exp(-2 * math.pi * g / data.rate_hz)}
-        res["label"] = runner.dataset.label
+        res["label"] = ctx.dataset.label
         return _clean(res)
     except Exception as exc:  # noqa: BLE001 - reported in the table, the stage goes on
         return {"status": "failed", "failure": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=6)}
 
 
-def oracle_detection(runner, split: str, noise_scale: float | None = None) -> dict | None:
+def oracle_detection(ctx, split: str, noise_scale: float | None = None) -> dict | None:
     """The residual ``tau_measured - tau_true`` (sensor noise and the contacts only) where the dataset knows the
     noise-free torque; None elsewhere."""
-    dc = detection_config(runner.cfg)
-    data = split_data(runner, split, noise_scale)
+    dc = detection_config(ctx.cfg)
+    data = split_data(ctx, split, noise_scale)
     if data.val.true is None or data.test.true is None:
         return None
     res = evaluate_residuals(data, data.val.y - data.val.true, data.test.y - data.test.true, dc)
-    res["label"] = runner.dataset.label
+    res["label"] = ctx.dataset.label
     return _clean(res)
 
 
-def ur10e_observer_detection(runner) -> dict | None:
-    """The observer on the UR10e pushes when the run's dataset has none (MEASURED data, labelled so): identified on
-    the UR10e excitation runs (80 % of each), thresholds on their last 20 %, the run's false-alarm rate; at the UR10e
-    plugin's rate (``ur10e.decimate``). None when disabled or the data are absent."""
-    from benchmark.datasets.ur10e import UR10eDataset
-    from benchmark.detection.labels import collision_files
+def ur10e_observer_detection(ctx) -> dict | None:
+    """The observer alone on the contact recordings of :data:`REFERENCE_CONTACTS` when the run's dataset has none
+    (that dataset's label on every row): identified on that dataset's default split's training runs, thresholds on
+    its validation runs, the run's false-alarm rate, at that dataset's rate. None when disabled or the data are
+    absent."""
+    from benchmark import datasets
     from benchmark.detection.observer import dynamics_from_identified, identify_for_observer
 
-    dc = detection_config(runner.cfg)
-    if not dc["ur10e_pushes"]["enabled"] or _push_source(runner) is not None:
+    dc = detection_config(ctx.cfg)
+    if not dc["ur10e_pushes"]["enabled"] or _contacts(ctx) is not None:
         return None
-    ds = UR10eDataset()
-    cfg = runner.cfg
-    root = ds.root(cfg)
-    if not collision_files(root):
+    ds = datasets.get(REFERENCE_CONTACTS)
+    cfg = ctx.cfg
+    try:
+        rate = ds.rate_hz(cfg)
+        rec = ds.contact_recordings(cfg, rate, lambda *a: None)
+    except FileNotFoundError:
+        return None
+    if rec is None:
         return None
     try:
-        splits, _ = ds.load(cfg, 1.0, log=lambda *a: None)
+        splits, _ = ds.load(cfg, ds.base_variant(cfg), log=lambda *a: None)
         sp = splits[ds.default_split(cfg)]
-        rate = ds.rate_hz(cfg)
         w_max = max_window(cfg)
         oc = dc["observer"]
         model = identify_for_observer(ds.robot(cfg), sp.train, method=oc["method"], friction=oc["friction"],
@@ -494,7 +486,7 @@ def ur10e_observer_detection(runner) -> dict | None:
                                       max_samples=cfg["training"].get("max_identification_samples"))
         dyn = dynamics_from_identified(model)
         val = _set_data(list(sp.val), w_max, rate, lambda c: None)
-        pd = _load_pushes(ds, cfg, root, rate, w_max)
+        pd = _push_data_of(rec, rate, w_max)
         g = float(oc["gain_hz"])
         r_val = _observer_residual(dyn, val.clips, val.rows, g)
         merge = max(int(round(dc["merge_s"] * rate)), 1)
@@ -579,30 +571,30 @@ def _write(df, stem: Path, caption: str) -> list[str]:
     return [str(stem.with_suffix(".csv")), str(stem.with_suffix(".md"))]
 
 
-def detection_stage(runner, results: dict) -> dict:
+def detection_stage(ctx, results: dict) -> dict:
     """Tables per split and task (predictors, observer, oracle), the UR10e push table; the results.json entry."""
     import pandas as pd
 
-    cfg = runner.cfg
+    cfg = ctx.cfg
     dc = detection_config(cfg)
-    label = runner.dataset.label
-    tdir = runner.out / "tables"
-    s0 = float(cfg["twin"]["noise_scale"])
+    label = ctx.dataset.label
+    tdir = ctx.out / "tables"
+    s0 = ctx.base_variant
     seed0 = cfg["seeds"][0]
     recs = [r for r in results.get("records", []) if r.get("group") == "main" and r.get("seed") == seed0
             and r.get("noise_scale") == s0 and r.get("window") == cfg["window"]]
     missing = [f"{r['split']}/{r['task']}/{r['predictor']}" for r in recs
                if "detection" not in r and r.get("status") != "failed"]
     rate = float(dc["false_alarms_per_h"])
-    out: dict = {"label": label, "simulated": bool(runner.dataset.simulated), "config": dc, "splits": {},
+    out: dict = {"label": label, "simulated": bool(ctx.dataset.simulated), "config": dc, "splits": {},
                  "tables": [], "missing": missing, "false_alarms_per_h": rate}
     push_rows: list[dict] = []
     push_results: dict = {}
-    for split in runner.dataset.split_names(cfg):
-        data = split_data(runner, split, s0)
+    for split in ctx.dataset.split_names(cfg):
+        data = split_data(ctx, split, s0)
         n = data.test.y.shape[1]
-        obs = observer_detection(runner, split, s0) if dc["observer"]["enabled"] else None
-        orc = oracle_detection(runner, split, s0)
+        obs = observer_detection(ctx, split, s0) if dc["observer"]["enabled"] else None
+        orc = oracle_detection(ctx, split, s0)
         inj = data.injection
         sd: dict = {"contacts": [c.to_dict() for c in inj.contacts], "scale_nm": inj.scale_nm.tolist(),
                     "n_replicas": inj.n_replicas, "n_dropped": inj.n_dropped, "rate_hz": data.rate_hz,
@@ -650,29 +642,29 @@ def detection_stage(runner, results: dict) -> dict:
             stem = tdir / f"detection_{split}_{task}"
             files = _write(df, stem, caption)
             out["tables"].append({"split": split, "task": task, "csv": str(stem.with_suffix(".csv").relative_to(
-                runner.out)), "caption": caption, "files": files})
+                ctx.out)), "caption": caption, "files": files})
             sd["tasks"][task] = {"rows": rows, "roc": rocs, "traces": traces, "caption": caption}
         out["splits"][split] = sd
-    standalone = ur10e_observer_detection(runner)
+    standalone = ur10e_observer_detection(ctx)
     if standalone is not None:
         push_results["standalone_observer"] = standalone
         push_rows.append({**push_row("momentum observer (UR10e model)", standalone, "reference"),
                           "split": "UR10e excitation runs"})
     if push_rows:
         df = pd.DataFrame(push_rows).fillna("")
-        plabel = label if _push_source(runner) is not None else "MEASURED data (UR10e)"
+        plabel = label if _contacts(ctx) is not None else standalone["label"]
         caption = ("Detection of the labelled UR10e push episodes (collision/ recordings, labels: "
                    "benchmark.detection.labels), thresholds as in the contact tables; delay from the labelled onset; "
                    f"false alarms outside the episodes — {plabel}")
         stem = tdir / "detection_ur10e_pushes"
         files = _write(df, stem, caption)
         labels = None
-        src = runner.__dict__.get("_detection_pushes") or {}
+        src = ctx.memo.get("detection_pushes") or {}
         if src:
             labels = next(iter(src.values())).labels
         elif standalone is not None:
             labels = standalone.get("labels")
         out["ur10e"] = {"rows": push_rows, "results": push_results, "caption": caption, "label": plabel,
-                        "labels": labels, "csv": str(stem.with_suffix(".csv").relative_to(runner.out)),
+                        "labels": labels, "csv": str(stem.with_suffix(".csv").relative_to(ctx.out)),
                         "files": files}
     return _clean(out)

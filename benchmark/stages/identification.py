@@ -1,98 +1,121 @@
-"""Excitation design and the identification stage (the dataset plugin supplies its identification runs)."""
+"""Excitation design and the identification stage: one stage for every dataset.
+
+The dataset provides its runs (:meth:`benchmark.datasets.base.Dataset.identification_runs`: the runs to identify on,
+named validation sets, payload pairs); this stage identifies every variant of :data:`VARIANTS` on them with the core
+of ``python -m benchmark identify`` (:func:`benchmark.identify_cli.identify_samples`: the URDF's own model as the
+prior row, reference torque columns as reference rows), scores on the validation sets (all samples and the moving
+ones), estimates the payload of each pair (:func:`identification.payload.identify_payload`) and writes
+``identification.json``.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from benchmark import metrics as metrics_mod
 from benchmark.data.store import config_hash
-from identification.identify import relative_error_pct
-
-#: the identification variants every identification stage reports: (label, method, friction)
-VARIANTS = (("OLS + viscous/Coulomb", "ols", "viscous_coulomb"), ("WLS + viscous/Coulomb", "wls", "viscous_coulomb"),
-            ("LMI + viscous/Coulomb", "lmi", "viscous_coulomb"), ("LMI + cubic", "lmi", "cubic"),
-            ("LMI + Stribeck", "lmi", "stribeck"))
+from benchmark.identify_cli import VARIANTS  # noqa: F401 (re-exported; the one definition)
+from benchmark.store import atomic_write_json
 
 
-def identify_variant(robot, run, method: str, friction: str, test_sets: dict) -> tuple[dict, dict]:
-    """Identify on the prepared run ``run`` and validate on ``test_sets`` (``{split: [Prepared]}``).
+def excitation_stage(ctx) -> tuple[dict, object]:
+    """Optimise a Fourier excitation for the nominal model (CasADi + IPOPT); cached by its settings and code.
 
-    Returns ``(entry, validation)``: the model's summary (residuals, condition number, masses, per-split errors) and
-    its pooled validation errors (RMSE, relative RMSE per joint, relative Frobenius error)."""
-    from identification.identify import identify
-
-    model = identify(robot, run.q, run.qd, run.qdd, run.tau, method=method, friction=friction)
-    entry = {"method": method, "friction": friction, "train_rms": model.residual_rms.tolist(),
-             "cond": float(model.info.get("cond_base_regressor", np.nan)), "splits": {}}
-    if model.theta is not None:
-        entry["min_pseudo_inertia_eig"] = model.min_pseudo_inertia_eigs().tolist()
-        entry["masses_kg"] = model.standard_params()[::10][: robot.n].tolist()
-    all_err, all_tau = [], []
-    for name, preps in test_sets.items():
-        pred = np.concatenate([model.predict(p.q, p.qd, p.qdd) for p in preps])
-        tau = np.concatenate([p.tau for p in preps])
-        m = metrics_mod.compute(pred, tau)
-        entry["splits"][name] = {"pct_max": m.pct_max, "pct_rms": m.pct_rms, "mae": m.mae,
-                                 "rel_pct": relative_error_pct(pred, tau)}
-        all_err.append(pred - tau)
-        all_tau.append(tau)
-    err, tau = np.concatenate(all_err), np.concatenate(all_tau)
-    rmse = np.sqrt(np.mean(err**2, axis=0))
-    validation = {"rmse": rmse.tolist(), "rel_rmse_pct": (100 * rmse / np.sqrt(np.mean(tau**2, axis=0))).tolist(),
-                  "rel_pct": relative_error_pct(err + tau, tau)}
-    return entry, validation
-
-
-def format_identification(models: dict, n_joints: int) -> list[str]:
-    """Text lines of the identification table (any joint count)."""
-    lines = [f"{'model':<24} {'split':<22} " + " ".join(f"{'J' + str(j + 1) + ' %max':>9}" for j in range(n_joints))
-             + f" {'rel %':>7}"]
-    for label, e in models.items():
-        for name, s in e["splits"].items():
-            lines.append(f"{label:<24} {name:<22} " + " ".join(f"{x:9.1f}" for x in s["pct_max"])
-                         + f" {s['rel_pct']:7.1f}")
-    lines.append("")
-    for label, e in models.items():
-        extra = ""
-        if "masses_kg" in e:
-            extra = (f"; link masses [kg] {' '.join(f'{x:.2f}' for x in e['masses_kg'])}; "
-                     f"min pseudo-inertia eig {min(e['min_pseudo_inertia_eig']):.2e}")
-        lines.append(f"{label}: cond(W_b) {e['cond']:.3g}, train residual RMS [Nm] "
-                     + " ".join(f"{x:.2f}" for x in e["train_rms"]) + extra)
-    return lines
-
-
-def excitation_stage(runner) -> dict:
-    """Optimise a Fourier excitation for the nominal model (CasADi + IPOPT); cached by its settings and code."""
+    Returns ``(summary for the report, the design)``; the design (:class:`identification.excitation.
+    ExcitationResult`) goes to the identification stage."""
     from benchmark.cache import load_checked, save_checked
     from identification.excitation import ExcitationResult, optimise_excitation
 
-    ex = runner.cfg["excitation"]
-    robot = runner.robot
-    key = {"ex": ex, "robot": robot.name, "code": runner.code_version(("identification",))}
-    path = runner.out / "excitation" / f"excitation-{config_hash(key)}.json"
+    ex = ctx.cfg["excitation"]
+    robot = ctx.robot
+    key = {"ex": ex, "robot": robot.name, "code": ctx.code_version(("identification",))}
+    path = ctx.out / "excitation" / f"excitation-{config_hash(key)}.json"
     res = None
-    if runner.resume:
-        d = load_checked(path, key, runner.log)
+    if ctx.resume:
+        d = load_checked(path, key, ctx.log)
         if d is not None:
             res = ExcitationResult.from_dict(d)
-            runner.log(f"excitation: cached {path.name}")
+            ctx.log(f"excitation: cached {path.name}")
     if res is None:
         res = optimise_excitation(robot, harmonics=ex["harmonics"], period_s=ex["period_s"], n_grid=ex["n_grid"],
                                   starts=ex["starts"], seed=ex["seed"], criterion=ex["criterion"],
                                   max_iter=ex["max_iter"], time_limit_s=ex["time_limit_s"],
-                                  n_random=ex["n_random"], rest=True, progress=runner.log)
+                                  n_random=ex["n_random"], rest=True, progress=ctx.log)
         save_checked(path, key, res.to_dict())
-    runner.excitation = res
     t = np.linspace(0.0, res.period_s, 400)
     q, qd, qdd = res.sample(t)
     d = res.to_dict()
     return {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist(), "cond": float(d["cond"]),
             "cond_random": [float(c) for c in d.get("random_conds", [])], "cond_dense": float(d["cond_dense"]),
             "limits_dense": d.get("limits_dense"), "harmonics": ex["harmonics"],
-            "criterion": ex["criterion"], "file": str(path.relative_to(runner.out))}
+            "criterion": ex["criterion"], "file": str(path.relative_to(ctx.out))}, res
 
 
-def identification_stage(runner) -> dict:
-    """The dataset plugin's identification on its identification runs, validated on its validation runs."""
-    return runner.dataset.identification(runner)
+def identification_stage(ctx, excitation=None) -> dict:
+    """Identify on the dataset's identification runs, validate on its validation sets, estimate the payload.
+
+    ``ctx``: the :class:`~benchmark.stages.context.RunContext`; ``excitation``: the excitation stage's design (a
+    simulator runs it), or None. Returns ``{"title", "text", "validation", "models", "payload"}``; the whole result
+    (``raw``) goes to ``<out>/identification.json``."""
+    from benchmark.identify_cli import format_report, identify_samples, jsonable, samples_of
+
+    runs = ctx.dataset.identification_runs(ctx.cfg, ctx.splits[ctx.base_variant], excitation, ctx.log)
+    robot = ctx.robot
+    train = samples_of(runs.train, runs.filter, runs.cutoff_hz, references=False)
+    sets = {name: samples_of(clips, runs.filter, runs.cutoff_hz) for name, clips in runs.validation.items()}
+    val = _pooled(list(sets.values()))
+    parts = None
+    if len(sets) > 1:
+        bounds = np.cumsum([0] + [len(v) for v in sets.values()])
+        parts = {name: (np.arange(len(val)) >= a) & (np.arange(len(val)) < b)
+                 for name, a, b in zip(sets, bounds[:-1], bounds[1:])}
+    res = identify_samples(robot, train, val, VARIANTS, rotor_inertia=runs.rotor_inertia, moving=True,
+                           reference_labels=runs.reference_labels, val_parts=parts, log=ctx.log)
+    lines = [runs.header, *runs.notes, format_report(res)]
+    payload = {}
+    for pair in runs.payload:
+        est = _payload(robot, pair, runs)
+        payload[pair.label] = est
+        ref = "" if pair.known_kg is None else (f" ({pair.known_text} {pair.known_kg:g} kg, "
+                                               f"{est['error_pct']:+.1f}%)")
+        lines.append(f"payload, {pair.label}: {est['mass_kg']:.3f} +- {est['mass_se_kg']:.3f} kg{ref}, com "
+                     f"[{', '.join(f'{x:.3f}' for x in est['com_m'])}] m in the last link's frame (point mass)")
+    lines += list(runs.footer)
+    text = "\n".join(lines)
+    ctx.log(text)
+    validation = {k: {"rmse": e["all"]["rmse"], "rel_rmse_pct": e["all"]["nrms_pct"], "rel_pct": e["all"]["rel_pct"]}
+                  for k, e in res["models"].items()}
+    out = {"title": runs.title, "text": text, "validation": validation, "models": jsonable(res)["models"],
+           "payload": payload}
+    atomic_write_json(ctx.out / "identification.json", {**out, "raw": jsonable(res)})
+    return out
+
+
+def _pooled(sets: list):
+    """Validation sets concatenated into one :class:`benchmark.identify_cli.Samples`."""
+    from benchmark.identify_cli import Samples
+
+    if len(sets) == 1:
+        return sets[0]
+    keys = set.intersection(*(set(s.references) for s in sets))
+    return Samples(q=np.concatenate([s.q for s in sets]), qd=np.concatenate([s.qd for s in sets]),
+                   qdd=np.concatenate([s.qdd for s in sets]), tau=np.concatenate([s.tau for s in sets]),
+                   references={k: np.concatenate([s.references[k] for s in sets]) for k in sorted(keys)},
+                   files=[f for s in sets for f in s.files], acceleration=[a for s in sets for a in s.acceleration])
+
+
+def _payload(robot, pair, runs) -> dict:
+    """The payload estimate of one :class:`~benchmark.datasets.base.PayloadPair` (point mass, shared base
+    parameters, viscous/Coulomb friction)."""
+    from benchmark.identify_cli import samples_of
+    from identification.payload import identify_payload
+
+    u = samples_of([pair.unloaded], runs.filter, runs.cutoff_hz, references=False)
+    lo = samples_of([pair.loaded], runs.filter, runs.cutoff_hz, references=False)
+    est = identify_payload(robot, (u.q, u.qd, u.qdd, u.tau), (lo.q, lo.qd, lo.qdd, lo.tau),
+                           friction="viscous_coulomb", rotor_inertia=runs.rotor_inertia)
+    out = {"mass_kg": float(est.mass), "mass_se_kg": float(est.mass_se), "com_m": np.asarray(est.com).tolist(),
+           "com_se_m": np.asarray(est.com_se).tolist(), "files": [u.files[0], lo.files[0]]}
+    if pair.known_kg is not None:
+        out["known_kg"] = float(pair.known_kg)
+        out["error_pct"] = 100.0 * (est.mass / pair.known_kg - 1.0)
+    return out

@@ -27,14 +27,14 @@ def _beats(a, b) -> bool:
     return a.sum_mae + max(a.sum_mae_std, 0.0) < b.sum_mae - max(b.sum_mae_std, 0.0)
 
 
-def write_summary(runner, results: dict) -> list[str]:
+def write_summary(ctx, results: dict) -> list[str]:
     import pandas as pd
 
-    cfg = runner.cfg
+    cfg = ctx.cfg
     agg = pd.DataFrame(results.get("aggregate", []))
     ref = ("; rows marked REAL CURA6 in the tables are the paper's published values on other data and are not "
-           "compared on equal samples" if runner.dataset.paper_reference else "")
-    paras = [f"All figures are from {runner.dataset.label}{ref}. Rankings below are stated only "
+           "compared on equal samples" if ctx.dataset.paper_reference else "")
+    paras = [f"All figures are from {ctx.dataset.label}{ref}. Rankings below are stated only "
              "between converged models scored on the same samples with the same information (one split and task); "
              "differences smaller than the spread over seeds are ties. Errors are sums over joints."]
     if agg.empty:
@@ -46,7 +46,7 @@ def write_summary(runner, results: dict) -> list[str]:
         paras.append(f"{len(failed)} unit(s) FAILED and are not results: "
                      + "; ".join(f"{r['predictor']} ({r['split']}, {r['task']}, seed {r['seed']}): {r.get('failure')}"
                                  for r in failed[:8]) + (" ..." if len(failed) > 8 else "."))
-    main = agg[(agg.window == cfg["window"]) & (agg.noise_scale == float(cfg["twin"]["noise_scale"]))]
+    main = agg[(agg.window == cfg["window"]) & (agg.noise_scale == ctx.base_variant)]
     for split in main.split.unique():
         for task in cfg["tasks"]:
             both = main[(main.split == split) & (main.task == task)].sort_values("sum_mae")
@@ -100,7 +100,7 @@ def write_summary(runner, results: dict) -> list[str]:
                          + ", ".join(f"{r.predictor} {r.sum_mae:.2f} Nm" for _, r in look_ahead.iterrows()))
             paras.append(text + ".")
     ns = cfg["noise_sweep"]
-    if ns["enabled"] and len(runner.dataset.variants(cfg)) > 1:
+    if ns["enabled"] and len(ctx.dataset.variants(cfg)) > 1:
         sums: dict[str, dict[float, list[float]]] = {}
         for r in results["records"]:
             if (r["split"] == ns["split"] and r["task"] == ns["task"] and r["window"] == cfg["window"]

@@ -12,14 +12,14 @@ from benchmark.data.windows import INFORMATION, is_forecast
 from benchmark.stages.windows import max_window
 
 
-def noise_floors(runner) -> dict:
+def noise_floors(ctx) -> dict:
     """MAE of measured against noise-free torque on each split's evaluated test samples (where the dataset knows
     the noise-free torque, i.e. a simulator)."""
-    w_max = max_window(runner.cfg)
+    w_max = max_window(ctx.cfg)
     out = {}
-    for s, splits in runner.splits.items():
+    for s, splits in ctx.splits.items():
         for name, sp in splits.items():
-            true = [runner.dataset.noise_free_torque(c) for c in sp.test]
+            true = [ctx.dataset.noise_free_torque(c) for c in sp.test]
             if any(t is None for t in true):
                 continue
             tau = np.concatenate([c.tau[w_max:] for c in sp.test])
@@ -27,10 +27,10 @@ def noise_floors(runner) -> dict:
     return out
 
 
-def main_records(runner, records: list[dict]) -> list[dict]:
+def main_records(ctx, records: list[dict]) -> list[dict]:
     """The records of the main tables: main units, and any unit at the main window and noise scale."""
-    cfg = runner.cfg
-    s0 = float(cfg["twin"]["noise_scale"])
+    cfg = ctx.cfg
+    s0 = ctx.base_variant
     return [r for r in records if r["group"] == "main" or (r["window"] == cfg["window"] and r["noise_scale"] == s0)]
 
 
@@ -61,29 +61,29 @@ def first_table_split(tables: dict, unit_split: str) -> str:
     return next((n for n, t in tables.items() if unit_split in t["unit_splits"]), unit_split)
 
 
-def tables_stage(runner, results: dict) -> None:
-    cfg = runner.cfg
-    tdir = runner.out / "tables"
+def tables_stage(ctx, results: dict) -> None:
+    cfg = ctx.cfg
+    tdir = ctx.out / "tables"
     if tdir.exists():  # tables of an earlier run (maybe another configuration) never stand beside this run's
         shutil.rmtree(tdir)
-    s0 = float(cfg["twin"]["noise_scale"])
-    info = split_info(runner.splits[s0])
-    part_names = {u: [p for p, i in info.items() if i["split"] == u] for u in runner.splits[s0]}
-    parts = {u: ps for u, ps in part_names.items() if runner.splits[s0][u].test_parts}
-    main = tables_mod.expand_failed_parts(tables_mod.expand_parts(main_records(runner, results["records"])), parts)
+    s0 = ctx.base_variant
+    info = split_info(ctx.splits[s0])
+    part_names = {u: [p for p, i in info.items() if i["split"] == u] for u in ctx.splits[s0]}
+    parts = {u: ps for u, ps in part_names.items() if ctx.splits[s0][u].test_parts}
+    main = tables_mod.expand_failed_parts(tables_mod.expand_parts(main_records(ctx, results["records"])), parts)
     by_fold = tables_mod.aggregate(main)
     agg = tables_mod.fold_aggregate(by_fold)
     results["aggregate"] = agg.to_dict(orient="records")
     results["aggregate_by_fold"] = by_fold.to_dict(orient="records")
-    agg.to_csv(runner.out / "aggregate.csv", index=False)
-    by_fold.to_csv(runner.out / "aggregate_by_fold.csv", index=False)
+    agg.to_csv(ctx.out / "aggregate.csv", index=False)
+    by_fold.to_csv(ctx.out / "aggregate_by_fold.csv", index=False)
     tables = table_splits(info)
     results["splits_info"] = tables
     tabs = []
-    label = runner.dataset.label
+    label = ctx.dataset.label
     split_names = list(tables)
     for split in split_names:
-        num, title = runner.dataset.split_title(split)
+        num, title = ctx.dataset.split_title(split)
         ti = tables[split]
         how = ti["val_label"] + (f"; mean over {ti['n_folds']} rotating test folds of whole runs"
                                  if ti["n_folds"] else "")
@@ -91,7 +91,7 @@ def tables_stage(runner, results: dict) -> None:
             nf = results["noise_floor"].get(f"{split}@{s0:g}")
             filt = cfg["accel_filter"][task]
             df = tables_mod.paper_table(agg, split, task, cfg["window"], s0, noise_floor=nf,
-                                        with_paper=runner.dataset.paper_reference and task == "forecast",
+                                        with_paper=ctx.dataset.paper_reference and task == "forecast",
                                         default_filter=filt)
             if df.empty:
                 continue
@@ -108,25 +108,25 @@ def tables_stage(runner, results: dict) -> None:
                                                  default_filter=filt)
                     tables_mod.write_table(dfs, tdir / f"table_{num or split}_{task}_{subset}",
                                            caption + f" — {subset} samples only")
-            tabs.append({"csv": str(stem.with_suffix(".csv").relative_to(runner.out)), "caption": caption,
+            tabs.append({"csv": str(stem.with_suffix(".csv").relative_to(ctx.out)), "caption": caption,
                          "split": split, "task": task, "information": INFORMATION[task],
                          "regime": ti["regime"], "val_mode": ti["val_mode"], "n_folds": ti["n_folds"]})
     results["tables"] = tabs
     #: the dataset's own split titles (table number, title), for report headings that never cut a title
-    results["split_titles"] = {s: dict(zip(("table", "title"), runner.dataset.split_title(s))) for s in split_names}
+    results["split_titles"] = {s: dict(zip(("table", "title"), ctx.dataset.split_title(s))) for s in split_names}
     from benchmark import compare as compare_mod
 
-    cmp = compare_mod.run_comparison(results["dataset"], agg, tables, cfg)
+    cmp = compare_mod.run_comparison(results["dataset"], agg, tables, cfg, ctx.base_variant)
     results["compare"] = cmp
-    compare_mod.write(cmp, runner.out / "comparison")
+    compare_mod.write(cmp, ctx.out / "comparison")
     sweeps = []
-    default = first_table_split(tables, runner.dataset.default_split(cfg))
+    default = first_table_split(tables, ctx.dataset.default_split(cfg))
     for kind in ("window_sweep", "noise_sweep"):
         sw = cfg[kind]
-        if not sw["enabled"] or (kind == "noise_sweep" and len(runner.dataset.variants(cfg)) < 2):
+        if not sw["enabled"] or (kind == "noise_sweep" and len(ctx.dataset.variants(cfg)) < 2):
             continue
         sweeps.append({"kind": kind, "split": sw["split"] if sw["split"] in split_names else
-                       first_table_split(tables, sw["split"]) if sw["split"] in runner.splits[s0] else default,
+                       first_table_split(tables, sw["split"]) if sw["split"] in ctx.splits[s0] else default,
                        "task": sw["task"], "predictors": sw["predictors"], "seeds": sw["seeds"],
                        "window": cfg["window"], "noise_scale": s0})
     results["sweeps"] = sweeps
@@ -134,20 +134,20 @@ def tables_stage(runner, results: dict) -> None:
                               for s in split_names for t in cfg["tasks"]]
 
 
-def traces_stage(runner, records: list[dict]) -> list[dict]:
+def traces_stage(ctx, records: list[dict]) -> list[dict]:
     """Predicted vs measured torque on the first test clip (first seed), from this run's unit records only."""
-    cfg = runner.cfg
-    dt = 1.0 / runner.dataset.rate_hz(cfg)
+    cfg = ctx.cfg
+    dt = 1.0 / ctx.dataset.rate_hz(cfg)
     out = []
     for task in cfg["tasks"]:
         preds, meas = {}, None
         for r in records:
-            if r.get("trace") and r["split"] == runner.trace_split and r["task"] == task and r["group"] == "main" \
+            if r.get("trace") and r["split"] == ctx.trace_split and r["task"] == task and r["group"] == "main" \
                     and r["window"] == cfg["window"]:
                 preds[r["predictor"]] = r["trace"]["pred"]
                 meas = r["trace"]["y"]
         if meas is not None:
             out.append({"t": (np.arange(len(meas)) * dt).tolist(), "measured": meas,
                         "predictions": dict(sorted(preds.items())), "forecast": is_forecast(task),
-                        "title": f"{runner.trace_split}, {task}: first test clip, seed {cfg['seeds'][0]}"})
+                        "title": f"{ctx.trace_split}, {task}: first test clip, seed {cfg['seeds'][0]}"})
     return out

@@ -55,24 +55,24 @@ def detection_applies(cfg: dict, unit) -> bool:
     return bool(cfg["detection"]["enabled"]) and unit.group == "main" and unit.seed == cfg["seeds"][0]
 
 
-def run_unit(runner, unit, data) -> dict:
+def run_unit(ctx, unit, data) -> dict:
     """The unit's record: key, status, timings, learning curve, and (not when failed) under :data:`OUTPUTS` the
     fitted predictor (safe-format bytes), the test predictions and targets, and the detection residuals where
     :func:`detection_applies`. Scoring is not done here (:mod:`benchmark.stages.score`)."""
     from learners.convergence import TrainingFailed
     from learners.registry import REGISTRY, make
 
-    cfg = runner.cfg
+    cfg = ctx.cfg
     opts = predictor_options(cfg, unit.predictor)
     cls = REGISTRY[unit.predictor][0]
     if "seed" in cls._param_names():  # the seed parameter (scikit-learn's random_state); fit scopes it
         opts["seed"] = unit.seed
     if cls.needs_robot:
-        opts["robot"] = runner.robot
+        opts["robot"] = ctx.robot
     if cls.is_network:
         opts["progress"] = bool(cfg["training"]["progress"])
     rec: dict = {**unit.key(), "n_train": len(data.train), "n_val": len(data.val), "n_test": len(data.test),
-                 "simulated": runner.dataset.simulated, "status": "ok"}
+                 "simulated": ctx.dataset.simulated, "status": "ok"}
     pred_obj = make(unit.predictor, **opts)
     t0 = time.perf_counter()
     try:
@@ -114,5 +114,5 @@ def run_unit(runner, unit, data) -> dict:
     if detection_applies(cfg, unit):
         from benchmark.stages import detection as detection_stage
 
-        rec[OUTPUTS]["detection"] = detection_stage.unit_residuals(runner, unit, pred_obj)
+        rec[OUTPUTS]["detection"] = detection_stage.unit_residuals(ctx, unit, pred_obj)
     return rec

@@ -91,23 +91,23 @@ def max_window(cfg: dict) -> int:
     return max([cfg["window"]] + (list(ws["windows"]) if ws["enabled"] else []))
 
 
-def data_for(runner, unit) -> UnitData:
+def data_for(ctx, unit) -> UnitData:
     """Windows for a unit (the last one is kept in memory: units are enumerated data-major)."""
     key = (unit.noise_scale, unit.split, unit.task, unit.window, unit.filter)
-    cache = getattr(runner, "_windows", None)
+    cache = getattr(ctx, "_windows", None)
     if cache is not None and cache[0] == key:
         return cache[1]
-    runner._windows = None
-    split = runner.splits[unit.noise_scale][unit.split]
-    w_max = max_window(runner.cfg)
-    cut = runner.dataset.cutoff_hz(runner.cfg)
+    ctx._windows = None
+    split = ctx.splits[unit.noise_scale][unit.split]
+    w_max = max_window(ctx.cfg)
+    cut = ctx.dataset.cutoff_hz(ctx.cfg)
     val = trimmed_windows(split.val, unit.window, unit.task, unit.filter, w_max, cut)
     test = trimmed_windows(scored_clips(split), unit.window, unit.task, unit.filter, w_max, cut)
     parts = part_masks(split, test.clip_id)
     data = UnitData(
         train=trimmed_windows(split.train, unit.window, unit.task, unit.filter, w_max, cut),
-        val=every_kth(val, runner.cfg["training"]["max_val_windows"]),
-        test=test, data_id=runner.data_ids[unit.noise_scale], test_parts=parts,
+        val=every_kth(val, ctx.cfg["training"]["max_val_windows"]),
+        test=test, data_id=ctx.data_ids[unit.noise_scale], test_parts=parts,
     )
-    runner._windows = (key, data)
+    ctx._windows = (key, data)
     return data
