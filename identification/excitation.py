@@ -46,7 +46,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -57,6 +56,7 @@ import casadi as ca
 import numpy as np
 
 from identification.base import BaseParameters, base_parameters
+from identification.files import atomic_write_text
 from identification.regressor import DEFAULT_COULOMB_EPS, stack, torque_regressor
 from identification.symbolic import torque_regressor_function
 
@@ -387,18 +387,8 @@ class ExcitationResult:
         return cls(**d)
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write JSON atomically (temp file in the same folder, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as fh:
-                json.dump(self.to_dict(), fh, indent=1, allow_nan=True)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        """Write JSON atomically (:func:`identification.files.atomic_write_text`); returns the path."""
+        return atomic_write_text(path, json.dumps(self.to_dict(), indent=1, allow_nan=True))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> ExcitationResult:
