@@ -12,12 +12,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from identification.cura6 import cura6
 from identification.excitation import random_feasible_trajectory
 from identification.identify import identify
 from identification.model import relative_error_pct
 from identification.parameters import N_INERTIAL
 from identification.regressor import DEFAULT_COULOMB_EPS
-from identification.robot import cura6
 from identification.simulate import SWEEP_FRICTION, perturbed_robot, simulate_run
 
 SWEEP_LAMBDAS = (0.0, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5)
@@ -28,7 +28,7 @@ def prior_weight_sweep(lambdas: Sequence[float] = SWEEP_LAMBDAS, *, fill: float 
                        friction: str = "viscous_coulomb") -> list[dict]:
     """Held-out error of the LMI identification of CURA6 against its prior weight ``lambda`` (``regularization``).
 
-    A simulated run: the truth is :func:`perturbed_robot` of the nominal :func:`identification.robot.cura6`, torque
+    A simulated run: the truth is :func:`perturbed_robot` of the nominal :func:`identification.cura6.cura6`, torque
     by :func:`simulate_run` (noise :data:`SWEEP_NOISE`). Training: ``periods`` periods of a random feasible 5-harmonic
     Fourier trajectory (10 s period, ``rate_hz``) scaled to ``fill`` of the largest amplitude the limits allow
     (``fill < 1``: weak excitation). Held out: ``n_test`` other random trajectories at full amplitude, one period

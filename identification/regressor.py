@@ -33,6 +33,7 @@ import pinocchio as pin
 
 from identification import _fast
 from identification.friction import DEFAULT_COULOMB_EPS  # noqa: F401 (re-exported; the one definition)
+from identification.kinematics import check_serial_revolute, joint_axis
 from identification.parameters import N_INERTIAL, check_friction_kinds
 
 
@@ -52,10 +53,8 @@ class Chain:
 
 def chain_of(robot) -> Chain:
     """:class:`Chain` of a ``RobotModel`` or a ``pinocchio.Model`` (serial, revolute joints only)."""
-    from identification.robot import _check_serial_revolute, joint_axis
-
     model: pin.Model = getattr(robot, "model", robot)
-    _check_serial_revolute(model, getattr(model, "name", "model"))
+    check_serial_revolute(model, getattr(model, "name", "model"))
     n = model.njoints - 1
     rot = np.stack([np.asarray(model.jointPlacements[j].rotation) for j in range(1, n + 1)])
     pos = np.stack([np.asarray(model.jointPlacements[j].translation) for j in range(1, n + 1)])

@@ -9,9 +9,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from identification.cura6 import cura6
 from identification.excitation import random_feasible_trajectory
 from identification.identify import identify
-from identification.robot import Payload, cura6, from_urdf
+from identification.robot import Payload
+from identification.urdf import from_urdf
 
 INERTIAL = ('<inertial><origin xyz="{c}"/><mass value="{m}"/>'
             '<inertia ixx="{i}" iyy="{i}" izz="{i}" ixy="0" ixz="0" iyz="0"/></inertial>')
@@ -357,3 +359,4 @@ def test_panda_arm_only_up_to_link8(rng):
     assert robot.n == 7 and robot.locked_joints == ()
     assert np.isclose(robot.model.inertias[7].mass, 0.735522, atol=1e-4)  # no hand, no fingers
     assert {c for _, _, c in robot.fixed_links} == {"panda_link8"}
+
