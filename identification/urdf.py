@@ -20,9 +20,15 @@
   as Drake does: ``I_reflected = rotor_inertia * gear_ratio^2`` with ``gear_ratio`` from ``drake:gear_ratio``
   (default 1) (:attr:`RobotModel.rotor_inertia`). Transmissions coupling several joints are ignored.
 * ``<collision>`` (else ``<visual>``) ``<geometry>``: ``box``, ``cylinder``, ``sphere``, ``capsule`` and ``mesh``
-  (STL, binary or ASCII, and OBJ; ``package://`` names resolved against ``package_dirs`` and the URDF's parent
-  folders; other mesh formats are skipped) give each moving body's bounding box in its joint frame
-  (:attr:`RobotModel.body_boxes`), the default centre-of-mass box of the bounded LMI identification.
+  (``package://`` names resolved against ``package_dirs`` and the URDF's parent folders) give each moving body's
+  bounding box in its joint frame (:attr:`RobotModel.body_boxes`), the default centre-of-mass box of the bounded
+  LMI identification. Each shape is built as Pinocchio builds its geometry, with coal (``coal.Box``, ...;
+  meshes by ``coal.MeshLoader``, i.e. assimp: STL, OBJ, DAE and the other formats it reads), and its local
+  bounding box (``computeLocalAABB``) is carried into the joint frame by the shape's and the link's placements.
+  A mesh that is missing or unreadable is skipped, so a URDF published without its meshes (the UR10e's) still
+  loads. Not ``pinocchio.buildGeomFromUrdf``: it refuses the whole URDF when one mesh is missing ("Mesh ... could
+  not be found"), and it resolves mesh names without the URDF's folder. Assimp holds vertices in single
+  precision: boxes of meshes given in double-precision text (OBJ, ASCII STL) are rounded to float32 (~1e-8 m).
 
 **Standard URDFs as published.** :func:`from_urdf` locks with Pinocchio's ``buildReducedModel``: every non-revolute
 joint and every mimic joint (``lock_non_revolute``), the joints named in ``lock_joints``, every joint outside the
@@ -44,6 +50,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -55,6 +62,7 @@ from identification.urdf_writer import DRAKE_NS, model_to_urdf
 __all__ = ["DEFAULT_QDD_MAX", "from_urdf", "model_to_urdf"]
 
 DEFAULT_QDD_MAX = 10.0  # rad/s^2, used for URDF arms (URDF holds no acceleration limit)
+_SHAPES = ("box", "cylinder", "capsule", "sphere", "mesh")  # URDF shape elements that give a link box
 _UNBOUNDED = 1e300  # position limit given to Pinocchio for a continuous joint read as revolute
 
 
@@ -133,8 +141,9 @@ def _subtree(link: str, children_of: dict[str, list[_UrdfJoint]]) -> list[_UrdfJ
     return out
 
 
-# --- geometry: bounding boxes of collision / visual shapes ---------------------------------------------------------
+# --- geometry: bounding boxes of collision / visual shapes (coal; module docstring) --------------------------------
 def _resolve_mesh(filename: str, urdf_dir: Path, package_dirs: Sequence[str | os.PathLike]) -> Path | None:
+    """The mesh file a URDF ``filename`` (``package://``, ``file://``, absolute or relative) names; None if absent."""
     if filename.startswith("file://"):
         p = Path(filename[len("file://"):])
         return p if p.is_file() else None
@@ -151,53 +160,48 @@ def _resolve_mesh(filename: str, urdf_dir: Path, package_dirs: Sequence[str | os
     return p if p.is_file() else None
 
 
-def _mesh_vertices(path: Path) -> np.ndarray | None:
-    """Vertices (k, 3) of an STL (binary or ASCII) or OBJ mesh, in the mesh's own units; None for other formats."""
-    suffix = path.suffix.lower()
-    try:
-        if suffix == ".stl":
-            raw = path.read_bytes()
-            if len(raw) >= 84:
-                count = int(np.frombuffer(raw[80:84], dtype="<u4")[0])
-                if len(raw) == 84 + 50 * count:
-                    rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
-                    return np.frombuffer(raw, dtype=rec, count=count, offset=84)["v"].reshape(-1, 3).astype(float)
-            text = raw.decode("ascii", errors="ignore")
-            v = re.findall(r"vertex\s+(\S+)\s+(\S+)\s+(\S+)", text)
-            return np.array(v, dtype=float) if v else None
-        if suffix == ".obj":
-            v = re.findall(r"^v\s+(\S+)\s+(\S+)\s+(\S+)", path.read_text(errors="ignore"), flags=re.M)
-            return np.array(v, dtype=float) if v else None
-    except (OSError, ValueError):
-        return None
-    return None
-
-
 def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
 
 
+def _coal_shape(shape: ET.Element, urdf_dir: Path, package_dirs: Sequence[str | os.PathLike]
+                ) -> coal.CollisionGeometry | None:
+    """The coal geometry of one URDF shape element (sizes [m]), as Pinocchio builds it; None if unknown or if its
+    mesh is missing or cannot be read (module docstring)."""
+    kind = _local(shape.tag)
+    if kind == "box":
+        size = _floats(shape.get("size"))
+        if size.shape != (3,):
+            raise ValueError(f"<box size={shape.get('size')!r}>: a box size is 3 numbers [m]")
+        return coal.Box(*size)
+    if kind == "cylinder":
+        return coal.Cylinder(float(shape.get("radius", 0.0)), float(shape.get("length", 0.0)))
+    if kind == "capsule":
+        return coal.Capsule(float(shape.get("radius", 0.0)), float(shape.get("length", 0.0)))
+    if kind == "sphere":
+        return coal.Sphere(float(shape.get("radius", 0.0)))
+    if kind == "mesh":
+        path = _resolve_mesh(shape.get("filename", ""), urdf_dir, package_dirs)
+        if path is None:
+            return None
+        try:
+            mesh = coal.MeshLoader().load(str(path), _floats(shape.get("scale"), (1.0, 1.0, 1.0)))
+        except (ValueError, RuntimeError):  # assimp: unreadable, empty or an unknown format
+            return None
+        return mesh if mesh.num_vertices > 0 else None
+    return None
+
+
 def _shape_points(geom: ET.Element, urdf_dir: Path, package_dirs: Sequence[str | os.PathLike]) -> np.ndarray | None:
-    """Corners (8, 3) of the bounding box of one ``<geometry>`` in its own frame [m], None if unknown."""
+    """Corners (8, 3) of coal's local bounding box of one ``<geometry>`` in its own frame [m], None if unknown."""
     for shape in geom:
-        kind = _local(shape.tag)
-        if kind == "box":
-            h = 0.5 * _floats(shape.get("size"))
-            return _box_corners(-h, h)
-        if kind in ("cylinder", "capsule"):
-            r, length = float(shape.get("radius", 0.0)), float(shape.get("length", 0.0))
-            hz = 0.5 * length + (r if kind == "capsule" else 0.0)
-            return _box_corners(np.array([-r, -r, -hz]), np.array([r, r, hz]))
-        if kind == "sphere":
-            r = float(shape.get("radius", 0.0))
-            return _box_corners(-np.full(3, r), np.full(3, r))
-        if kind == "mesh":
-            path = _resolve_mesh(shape.get("filename", ""), urdf_dir, package_dirs)
-            v = None if path is None else _mesh_vertices(path)
-            if v is None or v.size == 0:
-                return None
-            v = v * _floats(shape.get("scale"), (1.0, 1.0, 1.0))
-            return _box_corners(v.min(axis=0), v.max(axis=0))
+        if _local(shape.tag) not in _SHAPES:
+            continue
+        g = _coal_shape(shape, urdf_dir, package_dirs)
+        if g is None:
+            return None
+        g.computeLocalAABB()
+        return _box_corners(np.asarray(g.aabb_local.min_, dtype=float), np.asarray(g.aabb_local.max_, dtype=float))
     return None
 
 

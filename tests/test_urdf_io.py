@@ -360,3 +360,96 @@ def test_panda_arm_only_up_to_link8(rng):
     assert np.isclose(robot.model.inertias[7].mass, 0.735522, atol=1e-4)  # no hand, no fingers
     assert {c for _, _, c in robot.fixed_links} == {"panda_link8"}
 
+
+# --- link boxes from coal geometry ----------------------------------------------------------------------------------
+#: mesh vertices [m] exactly representable in float32 (assimp's precision), so the boxes are exact
+MESH_V = np.array([[-0.0625, 0.125, -0.25], [0.1875, -0.03125, 0.5], [0.0, 0.25, 0.0625],
+                   [-0.125, -0.0625, 0.375], [0.03125, 0.09375, -0.125], [0.25, 0.0, 0.1875]])
+
+
+def _write_meshes(folder: Path) -> None:
+    tris = MESH_V.reshape(2, 3, 3)
+    with open(folder / "m_bin.stl", "wb") as f:  # binary STL: 80-byte header, count, 50 bytes per triangle
+        f.write(b"\0" * 80 + np.uint32(len(tris)).tobytes())
+        for t in tris:
+            f.write(np.array([0, 0, 1], "<f4").tobytes() + t.astype("<f4").tobytes() + b"\0\0")
+    ascii_tris = "".join("facet normal 0 0 1\nouter loop\n" + "".join(f"vertex {a} {b} {c}\n" for a, b, c in t)
+                         + "endloop\nendfacet\n" for t in tris.tolist())
+    (folder / "m_ascii.stl").write_text(f"solid m\n{ascii_tris}endsolid m\n")
+    (folder / "m.obj").write_text("".join(f"v {a} {b} {c}\n" for a, b, c in MESH_V.tolist()) + "f 1 2 3\nf 4 5 6\n")
+    (folder / "m.ply").write_text("ply\nformat ascii 1.0\nelement vertex 6\nproperty float x\nproperty float y\n"
+                                  "property float z\nelement face 2\nproperty list uchar int vertex_indices\n"
+                                  "end_header\n" + "".join(f"{a} {b} {c}\n" for a, b, c in MESH_V.tolist())
+                                  + "3 0 1 2\n3 3 4 5\n")
+    (folder / "broken.stl").write_text("not a mesh")
+
+
+def _one_link(tmp_path: Path, geometry: str) -> Path:
+    """A one-joint arm whose moving link carries ``geometry`` (collision / visual elements)."""
+    path = tmp_path / "one.urdf"
+    path.write_text(f'<robot name="one">{link("base", 0.0)}<link name="l1">{geometry}'
+                    f'{INERTIAL.format(c="0 0 0.1", m=1.0, i=0.01)}</link>'
+                    + joint("j1", "base", "l1", axis="0 0 1") + "</robot>")
+    return path
+
+
+@pytest.mark.parametrize("mesh", ["m_bin.stl", "m_ascii.stl", "m.obj", "m.ply"])
+def test_mesh_box_is_the_box_of_its_vertices(tmp_path, mesh):
+    """Known answer: a mesh at the link origin, scaled, gives the box of its scaled vertices exactly (the old
+    hand-written parser read STL and OBJ only; coal reads every format assimp does, PLY here)."""
+    _write_meshes(tmp_path)
+    scale = np.array([2.0, 0.5, -1.0])
+    path = _one_link(tmp_path, f'<collision><geometry><mesh filename="{mesh}" scale="2 0.5 -1"/></geometry>'
+                               '</collision>')
+    box = from_urdf(path).body_boxes[0]
+    v = MESH_V * scale
+    assert np.array_equal(box, np.stack([v.min(axis=0), v.max(axis=0)]))
+
+
+def test_link_box_matches_pinocchio_geometry_placements(tmp_path):
+    """Oracle: Pinocchio's own URDF geometry (``buildGeomFromUrdf``: the same coal shapes, its placements) gives
+    the same box, to rounding, for a mesh and primitives under rotated origins."""
+    _write_meshes(tmp_path)
+    rot = '<origin xyz="0.01 -0.02 0.03" rpy="0.3 -0.2 0.1"/>'
+    geometry = (f'<collision>{rot}<geometry><mesh filename="{tmp_path / "m_bin.stl"}"/></geometry></collision>'
+                '<collision><origin xyz="0 0.3 0" rpy="0 1.0 0"/><geometry><cylinder radius="0.05" length="0.4"/>'
+                '</geometry></collision><collision><origin xyz="0.2 0 0"/><geometry><box size="0.1 0.2 0.3"/>'
+                '</geometry></collision><collision><geometry><sphere radius="0.07"/></geometry></collision>')
+    path = _one_link(tmp_path, geometry)
+    box = from_urdf(path).body_boxes[0]
+    model = pin.buildModelFromUrdf(str(path))
+    geom = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION)
+    assert geom.ngeoms == 4
+    pts = []
+    for obj in geom.geometryObjects:
+        obj.geometry.computeLocalAABB()
+        lo, hi = np.asarray(obj.geometry.aabb_local.min_), np.asarray(obj.geometry.aabb_local.max_)
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        pts.append(corners @ np.asarray(obj.placement.rotation).T + np.asarray(obj.placement.translation))
+    pts = np.vstack(pts)
+    assert np.allclose(box, np.stack([pts.min(axis=0), pts.max(axis=0)]), rtol=0, atol=1e-12)
+
+
+def test_missing_or_broken_meshes_are_skipped_and_visual_is_the_fallback(tmp_path):
+    """A mesh that is absent or unreadable gives no box (as the published UR10e, which ships without meshes); a
+    link whose collision shapes give none falls back to its visual shapes."""
+    _write_meshes(tmp_path)
+    none = ('<collision><geometry><mesh filename="package://nowhere/m.stl"/></geometry></collision>'
+            '<collision><geometry><mesh filename="broken.stl"/></geometry></collision>')
+    assert from_urdf(_one_link(tmp_path, none)).body_boxes is None
+    visual = '<visual><origin xyz="0 0 0.5"/><geometry><sphere radius="0.1"/></geometry></visual>'
+    box = from_urdf(_one_link(tmp_path, none + visual)).body_boxes[0]
+    assert np.allclose(box, [[-0.1, -0.1, 0.4], [0.1, 0.1, 0.6]], rtol=0, atol=1e-15)
+    both = visual + '<collision><geometry><mesh filename="m.obj"/></geometry></collision>'
+    assert np.array_equal(from_urdf(_one_link(tmp_path, both)).body_boxes[0],
+                          np.stack([MESH_V.min(axis=0), MESH_V.max(axis=0)]))  # collision first, visual unused
+    with pytest.raises(ValueError, match=r"<box size='0.1 0.2'>: a box size is 3 numbers"):
+        from_urdf(_one_link(tmp_path, '<collision><geometry><box size="0.1 0.2"/></geometry></collision>'))
+
+
+def test_ur10e_without_meshes_loads_its_primitive_box():
+    path = Path(__file__).resolve().parents[2] / "shared" / "data" / "ur10e" / "ur10e.urdf"
+    if not path.is_file():
+        pytest.skip(f"{path} absent")
+    boxes = from_urdf(path).body_boxes
+    assert boxes is not None and np.all(np.isnan(boxes[:5])) and np.all(np.isfinite(boxes[5]))
