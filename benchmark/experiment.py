@@ -150,15 +150,12 @@ class Runner:
         self.simulated = self.dataset.simulated
         self.n_cached = 0  # units read from the cache (resumed) rather than computed in this run
         self.n_failed = 0
-        self._robot = None
         self._ctx = None
 
     @property
     def robot(self):
         """The dataset's nominal model (the classical predictors' prior), built once."""
-        if self._robot is None:
-            self._robot = self.dataset.robot(self.cfg)
-        return self._robot
+        return self.context().robot
 
     @property
     def trace_split(self) -> str:
@@ -178,7 +175,8 @@ class Runner:
         if ctx is None or ctx.splits is not splits or ctx.data_ids is not ids:
             ctx = self._ctx = RunContext(
                 cfg=self.cfg, dataset=self.dataset, splits=splits, data_ids=ids, out=self.out, log=self.log,
-                resume=self.resume, numerics=executors.numerics(executors.unit_threads(self.cfg)), _robot=self._robot)
+                resume=self.resume, numerics=executors.numerics(executors.unit_threads(self.cfg)),
+                _robot=None if ctx is None else ctx._robot)
         return ctx
 
     # --- stage timing --------------------------------------------------------------------------------------------
