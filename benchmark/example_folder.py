@@ -93,7 +93,8 @@ BUILTIN_LINKS = tuple(dict(mass=m, radius=r, frac=0.5, offset=(0.0, 0.0, 0.0)) f
 
 def builtin_arm():
     """The fallback 7-joint arm (:data:`BUILTIN_MDH`, assumed cylinder links), as a RobotModel."""
-    from identification.robot import RobotModel, model_from_mdh
+    from identification.cura6 import model_from_mdh
+    from identification.robot import RobotModel
 
     model = model_from_mdh(BUILTIN_MDH, BUILTIN_LINKS, name="arm7", flange=0.05)
     q = np.deg2rad([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0])
@@ -164,7 +165,7 @@ def generate(out: str | Path, seed: int = 0, robot_source: str = "auto") -> Path
     :func:`builtin_arm`) or ``"auto"`` (the Panda when available).
     """
     from identification.identify import perturbed_robot
-    from identification.robot import from_urdf
+    from identification.urdf import from_urdf
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

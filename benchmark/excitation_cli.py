@@ -105,11 +105,11 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", default="reports/out/excitation.json", help="JSON result (a .png figure beside it)")
     args = p.parse_args(list(argv) if argv is not None else None)
     if args.robot == "cura6":
-        from identification.robot import cura6
+        from identification.cura6 import cura6
 
         robot = cura6()
     else:
-        from identification.robot import from_urdf
+        from identification.urdf import from_urdf
 
         robot = from_urdf(args.robot)
     friction = tuple(k for k in args.friction.split(",") if k)

@@ -359,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
 def robot_from_args(args: argparse.Namespace):
     """The robot of ``--urdf`` with ``--gains``, ``--lock``, ``--base-link``, ``--tip-link``."""
     from benchmark.data.generic import require_file
-    from identification.robot import from_urdf
+    from identification.urdf import from_urdf
 
     urdf = require_file(args.urdf, "URDF file")
     locks = _parse_locks(args.lock)

@@ -7,8 +7,8 @@ import argparse
 import numpy as np
 
 from identification.base import base_parameters, random_states
+from identification.cura6 import CURA6_MDH, cura6
 from identification.regressor import observation_matrix, stack, torque_regressor
-from identification.robot import CURA6_MDH, cura6
 
 
 def model_text(payload_kg: float = 0.0) -> str:

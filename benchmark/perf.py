@@ -45,7 +45,9 @@ import pinocchio as pin
 from benchmark.data.ur10e import default_root
 from identification import _fast
 from identification import regressor as reg
-from identification.robot import RobotModel, cura6, from_urdf
+from identification.cura6 import cura6
+from identification.robot import RobotModel
+from identification.urdf import from_urdf
 
 REPO = Path(__file__).resolve().parents[1]
 UR10E_URDF = default_root() / "ur10e.urdf"

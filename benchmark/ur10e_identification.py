@@ -41,14 +41,12 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.data.motion import moving_mask, moving_thresholds
 from benchmark.data.preprocess import FILTERS, acceleration
 from benchmark.data.schema import Clip
 from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of
 from benchmark.identify_cli import VARIANTS
-from identification.identify import IdentifiedModel, identify
 from identification.payload import identify_payload
-from identification.robot import from_urdf
+from identification.urdf import from_urdf
 
 VALIDATION_FILE = "validation_data/ur-20_01_17-ptp_10_points.csv"
 PAYLOAD_PAIR = ("identification_data/ur-20_02_19_14harm50sec.csv",
@@ -92,19 +90,15 @@ def identification_files(root: Path) -> list[Path]:
     return [f for f in files if payload_of(f.name) == 0.0]
 
 
-def errors(pred: np.ndarray, tau: np.ndarray, mask: np.ndarray | None = None) -> dict[str, list[float]]:
-    """Per-joint RMSE [Nm] and relative error RMSE / RMS(tau) [%] (optionally on ``mask`` rows only)."""
-    if mask is not None:
-        pred, tau = pred[mask], tau[mask]
-    rmse = np.sqrt(np.mean((pred - tau) ** 2, axis=0))
-    rel = 100.0 * rmse / np.sqrt(np.mean(tau**2, axis=0))
-    return {"rmse": rmse.tolist(), "rel_pct": rel.tolist()}
-
-
 def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_phase",
         variants: tuple[tuple[str, str, str], ...] = VARIANTS, files: list[Path] | None = None,
         payload: bool = True, payload_crosscheck: bool = True, log=print) -> dict:
-    """The whole chain; returns the results (also printed through ``log``)."""
+    """The whole chain on the UR10e files with one gain set: the ``identify`` core
+    (:func:`benchmark.identify_cli.identify_samples`: prior row, every variant, the vendor's ``tau_des``, all and
+    moving samples) on the unloaded runs (or ``files``) against the point-to-point run, then the payload estimates
+    with each gain set. Returns that result (``"_models"``: the identified models) and prints through ``log``."""
+    from benchmark.identify_cli import format_report, identify_samples, samples_of
+
     root = Path(root) if root else default_root()
     if not root.is_dir():
         raise FileNotFoundError(f"UR10e data folder not found: {root} (see README 'Real data')")
@@ -112,46 +106,27 @@ def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_p
     robot = from_urdf(root / "ur10e.urdf", drive_gain=g, name="ur10e")
     files = files if files is not None else identification_files(root)
     t0 = time.perf_counter()
-    train = load_samples(files, g, filter, log)
-    val = load_samples([root / VALIDATION_FILE], g, filter, log)
-    moving = moving_mask(val.qd)
+
+    def load(p: Path) -> Clip:
+        clip, report = load_ur10e_csv_report(p, repair=True, gains=g)
+        if report.dropped_rows:
+            log(str(report))
+        return clip
+
+    train = samples_of([load(p) for p in files], filter, references=False)
+    val = samples_of([load(root / VALIDATION_FILE)], filter)
     log(f"UR10e identification (MEASURED data, torque = {gains} x current, acceleration: {filter} 2 Hz Butterworth"
-        f" + difference): {len(files)} unloaded runs, {train.q.shape[0]} samples; validation "
-        f"{Path(VALIDATION_FILE).name}: {val.q.shape[0]} samples, {100 * (1 - moving.mean()):.0f}% at rest")
-    results: dict = {"gains": gains, "filter": filter, "n_train": int(train.q.shape[0]), "files": train.files,
-                     "n_val": int(val.q.shape[0]), "rest_fraction": float(1 - moving.mean()),
-                     "moving_threshold_rad_s": moving_thresholds(val.qd).tolist(), "models": {}}
-    models: dict[str, IdentifiedModel] = {}
-    for label, method, fric in variants:
-        t1 = time.perf_counter()
-        model = identify(robot, train.q, train.qd, train.qdd, train.tau, method=method, friction=fric,
-                         rotor_inertia=True)
-        pred = model.predict(val.q, val.qd, val.qdd)
-        entry = {"method": method, "friction": fric, "train_rms": model.residual_rms.tolist(),
-                 "all": errors(pred, val.tau), "moving": errors(pred, val.tau, moving),
-                 "time_s": time.perf_counter() - t1}
-        entry["cond_base_regressor"] = model.info["cond_base_regressor"]
-        log(f"  {label}: {model.base.rank} base parameters, cond(W_b) = {entry['cond_base_regressor']:.3g}, "
-            "training residual RMS [Nm] " + " ".join(f"{x:.2f}" for x in model.residual_rms)
-            + (", link masses [kg] " + " ".join(f"{x:.2f}" for x in model.standard_params()[::10])
-               if model.theta is not None else ""))
-        if model.theta is not None:
-            entry["min_pseudo_inertia_eig"] = model.min_pseudo_inertia_eigs().tolist()
-            entry["masses_kg"] = model.standard_params()[::10].tolist()
-        results["models"][label] = entry
-        models[label] = model
-    if val.tau_des is not None:
-        results["models"]["vendor tau_des"] = {"method": "vendor", "friction": "none",
-                                               "all": errors(val.tau_des, val.tau),
-                                               "moving": errors(val.tau_des, val.tau, moving)}
-    log(format_table(results))
+        f" + difference): {len(files)} unloaded runs, {len(train)} samples")
+    res = identify_samples(robot, train, val, variants, rotor_inertia=True, moving=True,
+                           reference_labels={"tau_des": "vendor tau_des"}, log=log)
+    res["gains"], res["filter"] = gains, filter
+    log(format_report(res, title=f"\nvalidation on {Path(VALIDATION_FILE).name} (MEASURED UR10e, gains {gains})"))
     if payload:
-        results["payload"] = payload_estimates(root, filter, log)
+        res["payload"] = payload_estimates(root, filter, log)
         if payload_crosscheck:
-            results["payload_crosscheck"] = payload_estimates(root, filter, log, pair=PAYLOAD_PAIR_CHECK)
-    results["time_s"] = time.perf_counter() - t0
-    results["_models"] = models
-    return results
+            res["payload_crosscheck"] = payload_estimates(root, filter, log, pair=PAYLOAD_PAIR_CHECK)
+    res["time_s"] = time.perf_counter() - t0
+    return res
 
 
 def payload_estimates(root: Path, filter: str = "zero_phase", log=print,
@@ -174,29 +149,12 @@ def payload_estimates(root: Path, filter: str = "zero_phase", log=print,
     return out
 
 
-def format_table(results: dict) -> str:
-    """Validation table: per joint RMSE [Nm] and relative error [%], all samples and moving samples."""
-    lines = []
-    for subset in ("all", "moving"):
-        head = "all samples" if subset == "all" else "moving samples only (some |qd_j| > 4 sigma_j)"
-        lines.append(f"\nvalidation on {Path(VALIDATION_FILE).name}, {head} (MEASURED UR10e, gains "
-                     f"{results['gains']}):")
-        n = len(next(iter(results["models"].values()))[subset]["rmse"]) if results["models"] else 0
-        lines.append(f"{'model':<24}" + "".join(f"{'j' + str(j + 1):>14}" for j in range(n)) + f"{'sum RMSE':>10}")
-        lines.append(f"{'':<24}" + "".join(f"{'RMSE Nm (rel)':>14}" for _ in range(n)))
-        for label, e in results["models"].items():
-            r, rel = e[subset]["rmse"], e[subset]["rel_pct"]
-            cells = "".join(f"{a:>7.2f} ({b:>3.0f}%)" for a, b in zip(r, rel))
-            lines.append(f"{label:<24}{cells}{sum(r):>10.2f}")
-    return "\n".join(lines)
-
-
 def cli_main(argv: list[str] | None = None) -> int:
     """``python -m benchmark identify-ur10e``: the ``identify`` command (:mod:`benchmark.identify_cli`) on the UR10e
     files -- the unloaded identification runs, the point-to-point validation run, ``ur10e.urdf`` -- with reflected
     rotor inertia, the moving-samples table and the vendor's ``tau_des`` as a reference row, once per gain set; then
     the payload estimates. Exit status 2 with one ``error:`` line for a missing folder or bad input."""
-    from benchmark.identify_cli import format_report, identify_samples, jsonable, samples_of
+    from benchmark.identify_cli import jsonable
 
     ap = argparse.ArgumentParser(prog="python -m benchmark identify-ur10e", description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=None,
@@ -217,30 +175,9 @@ def cli_main(argv: list[str] | None = None) -> int:
     try:
         if not root.is_dir():
             raise FileNotFoundError(f"UR10e data folder not found: {root} (see README 'Real data')")
-        files = identification_files(root)
         for k, gs in enumerate(gain_sets):
-            g = GAIN_SETS[gs]
-            robot = from_urdf(root / "ur10e.urdf", drive_gain=g, name="ur10e")
-
-            def load(p: Path, g=g) -> Clip:
-                clip, report = load_ur10e_csv_report(p, repair=True, gains=g)
-                if report.dropped_rows:
-                    print(report)
-                return clip
-
-            train = samples_of([load(p) for p in files], args.filter)
-            val = samples_of([load(root / VALIDATION_FILE)], args.filter)
-            print(f"UR10e identification (MEASURED data, torque = {gs} x current, acceleration: {args.filter} 2 Hz "
-                  f"Butterworth + difference): {len(files)} unloaded runs, {len(train)} samples")
-            res = identify_samples(robot, train, val, VARIANTS, rotor_inertia=True, moving=True,
-                                   reference_labels={"tau_des": "vendor tau_des"})
-            res["gains"] = gs
-            title = f"\nvalidation on {Path(VALIDATION_FILE).name} (MEASURED UR10e, gains {gs})"
-            print(format_report(res, title=title))
-            if k == len(gain_sets) - 1 and not args.no_payload:
-                res["payload"] = payload_estimates(root, args.filter, print)
-                res["payload_crosscheck"] = payload_estimates(root, args.filter, print, pair=PAYLOAD_PAIR_CHECK)
-            out[gs] = res
+            last = k == len(gain_sets) - 1
+            out[gs] = run(root, gs, args.filter, payload=last and not args.no_payload, log=print)
     except (FileNotFoundError, ValueError) as exc:  # BadInputError is a ValueError
         print(f"error: {exc}")
         return 2

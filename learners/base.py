@@ -347,7 +347,7 @@ def _pin_model_state(m: Any) -> dict[str, Any]:
     """A Pinocchio model (serial, revolute joints) as plain values: joints (type, axis, placement [m], body inertia
     [kg, m, kg m^2]), frames (name, parents, placement, type, inertia), gravity [m/s^2, rad/s^2] and per-joint
     vectors (limits, armature, ...). Rebuilt bit for bit by :func:`_pin_model_from_state`."""
-    from identification.robot import joint_axis
+    from identification.kinematics import joint_axis
 
     joints = []
     for j in range(1, m.njoints):

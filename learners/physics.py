@@ -40,7 +40,7 @@ from learners.windows import FORECAST_TASKS, WindowSet, kinematics_rows
 
 def _robot(robot):
     if robot is None:
-        from identification.robot import cura6
+        from identification.cura6 import cura6
 
         return cura6()
     return robot

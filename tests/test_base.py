@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from identification.base import base_parameters, random_states
+from identification.cura6 import cura6
 from identification.regressor import stack, torque_regressor
-from identification.robot import cura6
 
 
 def test_cura6_base_parameter_counts():

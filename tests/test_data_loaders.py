@@ -16,7 +16,7 @@ from benchmark.data.ur10e import (
     load_ur10e_csv,
     load_ur10e_csv_report,
 )
-from identification.robot import cura6
+from identification.cura6 import cura6
 
 N = 6
 HEADER = ["t"] + [f"{p}{j}" for p in ("q", "qd", "i") for j in range(1, N + 1)]
@@ -111,7 +111,7 @@ def test_generic_bad_input_named_and_repaired(tmp_path, urdf, name, mutate, row,
 
 
 def _robot(urdf):
-    from identification.robot import from_urdf
+    from identification.urdf import from_urdf
 
     return from_urdf(urdf, drive_gain=GAINS)
 

@@ -21,7 +21,8 @@ from benchmark.data.ur10e import (
     load_ur10e_csv,
     load_ur10e_csv_report,
 )
-from identification.robot import cura6, from_urdf
+from identification.cura6 import cura6
+from identification.urdf import from_urdf
 
 N = 6
 HEADER = ["t"] + [f"{p}{j}" for p in ("q", "qd", "i") for j in range(1, N + 1)]

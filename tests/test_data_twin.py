@@ -11,7 +11,8 @@ import pytest
 from benchmark.data import twin
 from benchmark.data.splits import SETS, in_set
 from benchmark.data.store import DATA_FILE, MANIFEST, load_clips, read_manifest
-from identification.robot import CURA6_GEAR_RATIO, Payload
+from identification.cura6 import CURA6_GEAR_RATIO
+from identification.robot import Payload
 
 
 @pytest.fixture(scope="module")

@@ -32,7 +32,7 @@ def run_context(cfg: dict, split: Split, out: Path):
     """The :class:`~benchmark.stages.context.RunContext` of a twin run holding one split."""
     from benchmark.datasets.twin import TwinDataset
     from benchmark.stages.context import RunContext
-    from identification.robot import cura6
+    from identification.cura6 import cura6
 
     return RunContext(cfg=cfg, dataset=TwinDataset(), splits={float(cfg["twin"]["noise_scale"]): {split.name: split}},
                       data_ids={float(cfg["twin"]["noise_scale"]): "tiny"}, out=out, _robot=cura6())
@@ -201,7 +201,7 @@ def test_evaluate_unit_runs_on_the_executors_unit_context(runner):
 
 
 def test_momentum_observer_on_exact_dynamics_detects_a_step():
-    from identification.robot import cura6
+    from identification.cura6 import cura6
 
     robot = cura6()
     dyn = dynamics_from_robot(robot, rotor_inertia=robot.rotor_inertia)

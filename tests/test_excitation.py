@@ -11,6 +11,7 @@ import pytest
 
 from benchmark.excitation_cli import cli_main, plot_result
 from identification.base import base_parameters
+from identification.cura6 import cura6
 from identification.excitation import (
     ExcitationResult,
     FourierTrajectory,
@@ -22,7 +23,6 @@ from identification.excitation import (
     random_feasible_trajectory,
     stacked_base_regressor,
 )
-from identification.robot import cura6
 
 H, N_GRID = 2, 60  # a small problem for the tests (the full size is 5 harmonics, 200 points)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from identification.cura6 import cura6
 from identification.friction import (
     FRICTION_MODELS,
     STRIBECK_PARAMS,
@@ -14,7 +15,6 @@ from identification.friction import (
     stribeck_torque,
 )
 from identification.identify import identify
-from identification.robot import cura6
 
 NOISE = np.array([0.3, 0.3, 0.2, 0.05, 0.05, 0.05])  # Nm
 

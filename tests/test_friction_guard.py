@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from identification.base import base_parameters
+from identification.cura6 import cura6
 from identification.excitation import random_feasible_trajectory
 from identification.friction import (
     FRICTION_MODELS,
@@ -19,7 +20,6 @@ from identification.friction import (
 )
 from identification.identify import Layout, identify, structural_base
 from identification.parameters import parameter_names
-from identification.robot import cura6
 
 NOISE = np.array([0.5, 0.5, 0.4, 0.1, 0.1, 0.1])  # Nm
 #: Stribeck + viscous + offset truth per joint: fc, fs, vs, fv, fo (the twin's kind of friction)

@@ -35,7 +35,7 @@ def test_fit_shrinkage_known_answers() -> None:
 
 @pytest.fixture(scope="module")
 def robot():
-    from identification.robot import cura6
+    from identification.cura6 import cura6
 
     return cura6()
 

@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from identification.cura6 import cura6
 from identification.friction import get_friction_model
 from identification.identify import METHODS, Layout, identify, structural_base
 from identification.parameters import N_INERTIAL, min_pseudo_inertia_eigs
 from identification.payload import identify_payload
-from identification.robot import Payload, cura6, from_urdf
+from identification.robot import Payload
+from identification.urdf import from_urdf
 
 NOISE = np.array([0.5, 0.5, 0.4, 0.1, 0.1, 0.1])  # Nm, per joint (close to the UR10e at rest)
 FV = np.array([2.0, 2.0, 1.5, 0.5, 0.5, 0.3])  # Nm s/rad

@@ -26,7 +26,7 @@ def base_args(folder: Path) -> list[str]:
 
 
 def test_lmi_beats_the_prior_and_writes_the_identified_urdf(example, tmp_path, capsys):
-    from identification.robot import from_urdf
+    from identification.urdf import from_urdf
 
     out, js = tmp_path / "identified.urdf", tmp_path / "res.json"
     assert cli_main(base_args(example) + ["--method", "lmi", "ols", "--out", str(out), "--json", str(js)]) == 0

@@ -9,10 +9,10 @@ import pytest
 import benchmark.data.generic as generic
 from benchmark.data.schema import check_continuity, check_time
 from identification.base import random_states
+from identification.cura6 import cura6
 from identification.friction import friction_model
 from identification.identify import Layout, SampleCache, identify, structural_base
 from identification.normal_equations import accumulate_normal, least_squares_factor
-from identification.robot import cura6
 
 TIGHT = dict(tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12, tol_ktratio=1e-10, max_iter=300)
 

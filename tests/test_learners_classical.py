@@ -17,7 +17,7 @@ W = 4
 
 @pytest.fixture(scope="module")
 def robot():
-    from identification.robot import cura6
+    from identification.cura6 import cura6
 
     return cura6()
 

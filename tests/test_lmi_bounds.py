@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from identification.cura6 import cura6
 from identification.excitation import random_feasible_trajectory
 from identification.identify import (
     DEFAULT_COM_HALF_WIDTH,
@@ -18,7 +19,7 @@ from identification.identify import (
 )
 from identification.parameters import N_INERTIAL
 from identification.prior_sweep import prior_weight_sweep
-from identification.robot import Payload, cura6
+from identification.robot import Payload
 
 NOISE = np.asarray(SWEEP_NOISE)
 

@@ -57,7 +57,7 @@ def fit_data(windows: dict, name: str) -> tuple:
 
 @pytest.fixture(scope="module")
 def data():
-    from identification.robot import cura6
+    from identification.cura6 import cura6
 
     clips = make_twin(small_config(n_train=2, n_test=2, train_samples=300, test_samples=(120, 140)))
     train = [c for c in clips if c.meta.role == "train"]

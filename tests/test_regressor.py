@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from identification.cura6 import cura6
 from identification.parameters import (
     inertia_to_params,
     params_to_inertia,
@@ -19,7 +20,7 @@ from identification.regressor import (
     project_on_axes,
     torque_regressor,
 )
-from identification.robot import cura6, from_urdf
+from identification.urdf import from_urdf
 
 
 def states(rng, n=64):

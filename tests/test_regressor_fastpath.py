@@ -17,7 +17,8 @@ import pytest
 
 from identification import _fast
 from identification import regressor as reg
-from identification.robot import cura6, from_urdf
+from identification.cura6 import cura6
+from identification.urdf import from_urdf
 
 TOL = 1e-12  # relative to max |entry|
 

@@ -6,7 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from identification.robot import CURA6_MDH, Payload, cura6, from_urdf, model_from_mdh
+from identification.cura6 import CURA6_MDH, cura6, model_from_mdh
+from identification.robot import Payload
+from identification.urdf import from_urdf
 
 
 def mdh_numpy(alpha: float, a: float, d: float, theta: float) -> np.ndarray:

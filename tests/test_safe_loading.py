@@ -23,8 +23,10 @@ import torch
 from benchmark.data.preprocess import Prepared
 from benchmark.data.windows import make_windows
 from identification import _fast
+from identification.cura6 import cura6
 from identification.regressor import chain_of
-from identification.robot import Payload, RobotModel, cura6, from_urdf
+from identification.robot import Payload, RobotModel
+from identification.urdf import from_urdf
 from learners import base
 from learners.base import load
 from learners.registry import REGISTRY, TASKS_OF, make, option_names

@@ -62,7 +62,7 @@ def test_random_features_ridge_fits_and_picks_on_validation(synthetic) -> None:
 
 @pytest.fixture(scope="module")
 def robot():
-    from identification.robot import cura6
+    from identification.cura6 import cura6
 
     return cura6()
 

@@ -7,14 +7,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from identification.cura6 import cura6
 from identification.regressor import observation_matrix, project_on_axes, torque_regressor
-from identification.robot import cura6, from_urdf
 from identification.symbolic import (
     evaluate,
     observation_matrix_function,
     torque_regressor_function,
     torque_regressor_sx,
 )
+from identification.urdf import from_urdf
 
 ALL_KINDS = ("fv", "fc", "fo", "ia")
 

@@ -24,7 +24,7 @@ def test_ur10e_lmi_beats_the_vendor_model_on_validation(ur10e_dir, tmp_path):
     assert np.all(np.array(lmi["all"]["rmse"]) < np.array(vendor["all"]["rmse"]))
     assert sum(lmi["all"]["rmse"]) < 0.6 * sum(vendor["all"]["rmse"])
     # and sane in absolute terms on the gravity-loaded joints 2-3 (relative error RMSE / RMS torque)
-    assert max(lmi["moving"]["rel_pct"][1:3]) < 15.0
+    assert max(lmi["moving"]["nrms_pct"][1:3]) < 15.0
     # physical consistency costs (almost) no fit
     assert sum(lmi["all"]["rmse"]) < 1.05 * sum(ols["all"]["rmse"])
     model = res["_models"]["LMI + viscous/Coulomb"]

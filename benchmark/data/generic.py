@@ -14,7 +14,7 @@ One file = one clip. Columns (CSV with a header line, or Parquet), ``n`` = numbe
 Every column holds float numbers (integers and decimals are converted): boolean, date/time stamp, text and nested
 Parquet columns are refused -- time must be float seconds. A CSV may start with a UTF-8 byte-order mark (stripped).
 
-The robot is ``identification.robot.from_urdf(urdf, drive_gain=gains)``; its limits (URDF ``<limit>`` tags) are
+The robot is ``identification.urdf.from_urdf(urdf, drive_gain=gains)``; its limits (URDF ``<limit>`` tags) are
 checked on every row. The real CURA6 release is read through this schema once converted to it.
 
 Bad input raises :class:`~benchmark.data.schema.BadInputError` naming file, row (1-based line of the file; the
@@ -512,7 +512,7 @@ def load_generic(data_path: str | os.PathLike, urdf: str | os.PathLike, gains: S
                  repair: bool = False, payload_kg: float | None = None, role: str = "train") -> Clip:
     """One clip in the generic schema for the arm of ``urdf`` with drive ``gains`` [Nm/A] (default 1; each finite
     and > 0)."""
-    from identification.robot import from_urdf
+    from identification.urdf import from_urdf
 
     require_file(urdf, "URDF file")
     robot = from_urdf(urdf, drive_gain=gains)

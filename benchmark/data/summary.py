@@ -53,8 +53,8 @@ def fit_classical(train: Sequence[Clip], robot=None, step: int = 4):
     ``robot`` defaults to the nominal CURA6 without payload (the payload is unknown to the model).
     """
     from benchmark.data.preprocess import prepare
+    from identification.cura6 import cura6
     from identification.identify import identify
-    from identification.robot import cura6
 
     robot = robot or cura6()
     preps = [prepare(c, filter="zero_phase") for c in train]

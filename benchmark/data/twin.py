@@ -66,7 +66,8 @@ import pinocchio as pin
 from benchmark.data.schema import Clip, ClipMeta
 from benchmark.data.splits import SETS
 from benchmark.data.ur10e import UR10E_DRIVE_GAINS
-from identification.robot import CURA6_GEAR_RATIO, CURA6_MOTOR_CONSTANT, Payload, RobotModel, cura6
+from identification.cura6 import CURA6_GEAR_RATIO, CURA6_MOTOR_CONSTANT, cura6
+from identification.robot import Payload, RobotModel
 
 GENERATOR = "torquebench.cura6_twin"
 VERSION = "1.0"

@@ -65,7 +65,7 @@ class TwinDataset(Dataset):
                                   f"{d!r} ({type(d).__name__})")
 
     def robot(self, cfg: dict):
-        from identification.robot import cura6
+        from identification.cura6 import cura6
 
         return cura6()
 

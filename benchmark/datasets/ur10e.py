@@ -83,7 +83,7 @@ class UR10eDataset(Dataset):
                               f"{', '.join(SPLITS)}")
 
     def robot(self, cfg: dict):
-        from identification.robot import from_urdf
+        from identification.urdf import from_urdf
 
         return from_urdf(self.root(cfg) / "ur10e.urdf", drive_gain=self.gains(cfg), name="ur10e")
 

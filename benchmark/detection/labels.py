@@ -177,7 +177,7 @@ def identified_model(root: str, gains: str = "drvGains"):
     from benchmark.data.ur10e import GAIN_SETS
     from benchmark.ur10e_identification import identification_files, load_samples
     from identification.identify import identify
-    from identification.robot import from_urdf
+    from identification.urdf import from_urdf
 
     g = GAIN_SETS[gains]
     robot = from_urdf(Path(root) / "ur10e.urdf", drive_gain=g, name="ur10e")
