@@ -13,14 +13,27 @@ cache key hashes it, so an integer stays an integer); the models only check it (
 """
 
 import copy
+import functools
 import importlib
+import inspect
 import json
+import re
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Any, get_args, get_origin
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+    create_model,
+)
 from pydantic import ValidationError as _ValidationError
 
 from benchmark.errors import ConfigError
@@ -214,8 +227,8 @@ class Twin(Section):
 
     seed: Int(0) = _f(0, "twin seed")
     noise_scale: Num(0.0) = _f(1.0, "current-noise scale of the run's base variant (the noise sweep adds others)")
-    overrides: Object = _f({}, "any `TwinConfig` field of `benchmark/data/twin.py` (checked against its fields and "
-                               "types by the twin dataset); the fields and their defaults are listed below")
+    overrides: Object = _f({}, "`TwinConfig` fields of `benchmark/data/twin.py` (each checked against the field's "
+                               "type: `twin.overrides` below)")
 
 
 class SplitOptions(Section):
@@ -442,6 +455,47 @@ class Settings(Section):
     detection: Detection = _sec(Detection, Detection.__doc__)
 
 
+# --- the twin's own fields (twin.overrides) -----------------------------------------------------------------------
+#: ``twin.overrides`` may not set these: they are ``twin.seed`` and ``twin.noise_scale`` (the run's base variant)
+TWIN_OWN = ("seed", "noise_scale")
+
+
+def _twin_type(annotation: str) -> Any:
+    """The value type of a ``TwinConfig`` field from its annotation (``int``, ``float``, ``bool``,
+    ``tuple[float, ...]``, ``tuple[int, int]``, ...); an annotation not listed here is not checked (Any)."""
+    a = annotation.replace(" ", "")
+    scalar = {"int": Int(), "float": Num(), "bool": Bool}
+    if a in scalar:
+        return scalar[a]
+    m = re.fullmatch(r"tuple\[(int|float),\.\.\.\]", a)
+    if m:
+        return List(scalar[m.group(1)])
+    m = re.fullmatch(r"tuple\[((?:int|float)(?:,(?:int|float))*)\]", a)
+    if m:
+        items = m.group(1).split(",")
+        if len(set(items)) == 1:
+            return List(scalar[items[0]], length=len(items))
+    return Any
+
+
+@functools.lru_cache(maxsize=1)
+def twin_overrides_model() -> type[BaseModel]:
+    """A model of ``twin.overrides``: every field of :class:`benchmark.data.twin.TwinConfig` but :data:`TWIN_OWN`,
+    optional, typed like the field, described by the comment beside it in the source (read on first use)."""
+    from dataclasses import fields
+
+    from benchmark.data.twin import TwinConfig
+
+    notes = dict(re.findall(r"^\s+(\w+):[^#\n]*#\s*(.*)$", inspect.getsource(TwinConfig), flags=re.M))
+    spec: dict[str, Any] = {}
+    for f in fields(TwinConfig):
+        if f.name in TWIN_OWN:
+            continue
+        tp = _twin_type(f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type)))
+        spec[f.name] = (tp, Field(default=None, description=notes.get(f.name, "")))
+    return create_model("TwinOverrides", __base__=Section, __doc__=TwinConfig.__doc__, **spec)
+
+
 # --- defaults and checks --------------------------------------------------------------------------------------------
 def _section(annotation: Any) -> type[BaseModel] | None:
     return annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
@@ -501,6 +555,8 @@ def check(cfg: dict, model: type[BaseModel] = Settings, prefix: str = "") -> Non
     dotted key, the value and what is expected (``config key 'training.lr' = 'fast': expected a number > 0.0``)."""
     try:
         model.model_validate(cfg)
+        if model is Settings and isinstance(cfg.get("twin"), dict):
+            check(cfg["twin"]["overrides"], twin_overrides_model(), prefix="twin.overrides.")
     except _ValidationError as exc:
         err = exc.errors()[0]
         key, tp = _field_type(model, tuple(err["loc"]))
@@ -548,23 +604,24 @@ def _rows(model: type[BaseModel], prefix: str = "") -> list[str]:
 
 
 def _twin_rows() -> list[str]:
-    """The ``TwinConfig`` fields, their types and defaults, and the comment beside each in its source."""
-    import inspect
-    import re
+    """The ``twin.overrides`` keys: the ``TwinConfig`` fields (:func:`twin_overrides_model`) and their defaults."""
     from dataclasses import MISSING, fields
 
     from benchmark.data.twin import TwinConfig
 
-    notes = dict(re.findall(r"^\s+(\w+):[^#\n]*#\s*(.*)$", inspect.getsource(TwinConfig), flags=re.M))
-    rows = ["", "## `twin.overrides` fields", "",
-            "The `TwinConfig` fields of `benchmark/data/twin.py` (read from it), their defaults (a list where the "
-            "field is a tuple) and the comment beside each there.", "", "| key | type | default | meaning |",
-            "|---|---|---|---|"]
+    model = twin_overrides_model()
+    rows = ["", "## `twin.overrides`", "",
+            "The fields of `TwinConfig` (`benchmark/data/twin.py`, read from it) but " +
+            ", ".join(f"`{k}`" for k in TWIN_OWN) + " (`twin.*` above); the meaning is the comment beside each "
+            "field there.", "", "| key | type | default | meaning |", "|---|---|---|---|"]
     for f in fields(TwinConfig):
+        if f.name not in model.model_fields:
+            continue
+        info = model.model_fields[f.name]
         d = f.default if f.default is not MISSING else f.default_factory()  # type: ignore[misc]
-        tp = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
-        rows.append(f"| `twin.overrides.{f.name}` | `{tp}` | {_md(list(d) if isinstance(d, tuple) else d)} | "
-                    f"{notes.get(f.name, '').replace('|', chr(92) + '|')} |")
+        words = _words(Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation)
+        rows.append(f"| `twin.overrides.{f.name}` | {words} | {_md(list(d) if isinstance(d, tuple) else d)} | "
+                    f"{info.description.replace('|', chr(92) + '|')} |")
     return rows
 
 

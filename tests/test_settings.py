@@ -135,3 +135,28 @@ def test_load_keeps_the_values_as_written() -> None:
     before = copy.deepcopy(cfg)
     config.validate(cfg)
     assert json.dumps(cfg) == json.dumps(before)
+
+
+@pytest.mark.parametrize("override,needle", [
+    ("twin.overrides.rate_hertz=12", "unknown config key 'twin.overrides.rate_hertz'; valid keys here: "),
+    ("twin.overrides.seed=3", "unknown config key 'twin.overrides.seed'"),  # that is twin.seed
+    ('twin.overrides.rate_hz="fast"', "config key 'twin.overrides.rate_hz' = 'fast': expected a number"),
+    ("twin.overrides.n_train=4.5", "config key 'twin.overrides.n_train' = 4.5: expected an integer"),
+    ("twin.overrides.test_samples=[1,2,3]", "expected a JSON list of 2, each an integer"),
+    ("twin.overrides.keep_components=1", "expected true or false"),
+])
+def test_twin_overrides_are_checked_against_the_twin_config_fields(override, needle) -> None:
+    with pytest.raises(ConfigError) as err:
+        config.load("quick", None, [override])
+    assert needle in str(err.value)
+
+
+def test_twin_overrides_model_follows_the_dataclass() -> None:
+    from dataclasses import fields
+
+    from benchmark.data.twin import TwinConfig
+
+    model = settings.twin_overrides_model()
+    assert set(model.model_fields) == {f.name for f in fields(TwinConfig)} - set(settings.TWIN_OWN)
+    cfg = config.load("quick", None, ["twin.overrides.rate_hz=12", "twin.overrides.fc=[1, 2, 3, 4, 5, 6.5]"])
+    assert cfg["twin"]["overrides"]["rate_hz"] == 12 and cfg["twin"]["overrides"]["fc"] == [1, 2, 3, 4, 5, 6.5]
