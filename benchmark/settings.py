@@ -14,7 +14,6 @@ cache key hashes it, so an integer stays an integer); the models only check it (
 
 import copy
 import functools
-import importlib
 import inspect
 import json
 import re
@@ -57,19 +56,13 @@ class Expect:
 
 @dataclass(frozen=True)
 class Vocab:
-    """Names defined in another module (``module.attr``, a tuple or a dict's keys); read on first use, so this
-    module imports none of them."""
+    """Names defined in another module, read on first use by ``load`` (a function of this module that imports them:
+    a tuple, or a dict's keys), so importing this module imports none of them."""
 
-    refs: tuple[tuple[str, str], ...]
+    load: Callable[[], Any]
 
     def values(self) -> tuple[str, ...]:
-        out: list[str] = []
-        for mod, attr in self.refs:
-            out += list(getattr(importlib.import_module(mod), attr))
-        return tuple(out)
-
-    def where(self) -> str:
-        return ", ".join(f"{m}.{a}" for m, a in self.refs)
+        return tuple(self.load())
 
     def check(self, v: str) -> str:
         if v not in self.values():
@@ -108,9 +101,101 @@ Bool = Annotated[StrictBool, Expect("true or false")]
 Str = Annotated[StrictStr, Expect("a string")]
 
 
-def OneOf(*refs: tuple[str, str]) -> Any:  # noqa: N802
-    """A name of the vocabulary ``module.attr`` (several: their union)."""
-    voc = Vocab(tuple(refs))
+
+# --- vocabularies: each read from the module that owns it, on first use -------------------------------------------
+def _predictors() -> Any:
+    from learners.registry import REGISTRY
+
+    return REGISTRY
+
+
+def _tasks() -> Any:
+    from benchmark.data.windows import TASKS
+
+    return TASKS
+
+
+def _lr_schedules() -> Any:
+    from learners.training import LR_SCHEDULES
+
+    return LR_SCHEDULES
+
+
+def _train_modes() -> Any:
+    from learners.training import TRAIN_MODES
+
+    return TRAIN_MODES
+
+
+def _devices() -> Any:
+    from learners.training import DEVICES
+
+    return DEVICES
+
+
+def _val_modes() -> Any:
+    from benchmark.data.splits import VAL_MODES
+
+    return VAL_MODES
+
+
+def _ur10e_gains() -> Any:
+    from benchmark.data.ur10e import GAIN_SETS
+
+    return GAIN_SETS
+
+
+def _ur10e_splits() -> Any:
+    from benchmark.datasets.ur10e import SPLITS
+
+    return SPLITS
+
+
+def _criteria() -> Any:
+    from identification.excitation import CRITERIA
+
+    return CRITERIA
+
+
+def _contact_kinds() -> Any:
+    from benchmark.detection.contacts import KINDS
+
+    return KINDS
+
+
+def _methods() -> Any:
+    from identification.identify import METHODS
+
+    return METHODS
+
+
+def _tails() -> Any:
+    from benchmark.detection.detector import TAILS
+
+    return TAILS
+
+
+def _executors() -> Any:
+    from benchmark.executors import EXECUTORS
+
+    return EXECUTORS
+
+
+def _filters() -> Any:
+    from benchmark.data.preprocess import FILTERS
+
+    return FILTERS
+
+
+def _frictions() -> Any:
+    from identification.friction import FRICTION_ALIASES, FRICTION_MODELS
+
+    return [*FRICTION_MODELS, *FRICTION_ALIASES]
+
+
+def OneOf(load: Callable[[], Any]) -> Any:  # noqa: N802
+    """A name of the vocabulary ``load()`` returns (read on use)."""
+    voc = Vocab(load)
     return Annotated[StrictStr, voc, AfterValidator(voc.check), Expect(lambda: "one of " + ", ".join(voc.values()))]
 
 
@@ -118,7 +203,9 @@ def WindowLen() -> Any:  # noqa: N802
     """A window length in :data:`benchmark.data.windows.WINDOW_RANGE` (read on use)."""
 
     def rng() -> tuple[int, int]:
-        return tuple(importlib.import_module("benchmark.data.windows").WINDOW_RANGE)
+        from benchmark.data.windows import WINDOW_RANGE
+
+        return tuple(WINDOW_RANGE)
 
     def check(v: int) -> int:
         lo, hi = rng()
@@ -144,8 +231,8 @@ def List(item: Any, nonempty: bool = True, length: int | None = None) -> Any:  #
 
 
 Object = Annotated[dict[str, Any], Expect("an object")]
-Predictor = OneOf(("learners.registry", "REGISTRY"))
-Task = OneOf(("benchmark.data.windows", "TASKS"))
+Predictor = OneOf(_predictors)
+Task = OneOf(_tasks)
 
 
 def _expect(tp: Any) -> Expect | None:
@@ -206,16 +293,16 @@ class Training(Section):
     epoch_windows: Int(1, null=True) = _f(16384, "windows drawn afresh per epoch (null: all)")
     max_val_windows: Int(1, null=True) = _f(8192, "validation windows (evenly strided subset) used for early "
                                                   "stopping (null: all)")
-    lr_schedule: OneOf(("learners.training", "LR_SCHEDULES")) = _f(
+    lr_schedule: OneOf(_lr_schedules) = _f(
         "plateau", "`plateau` (halve on a plateau), `onecycle`, `none`")
-    train_mode: OneOf(("learners.training", "TRAIN_MODES")) = _f(
+    train_mode: OneOf(_train_modes) = _f(
         "auto", "`auto` (sequence mode where the network sees only its window: receptive field <= window, all "
                 "training windows used; else windowed), `window`, `sequence` (refused where it would not be the same "
                 "model); see `learners/sequence.py`")
     n_threads: Int(1, null=True) = _f(
         1, "BLAS, OpenMP and torch threads per unit and for the driver's stages (pinned with threadpoolctl under every "
            "executor, whatever `OPENBLAS_NUM_THREADS` says; part of the unit key)")
-    device: OneOf(("learners.training", "DEVICES")) = _f(
+    device: OneOf(_devices) = _f(
         "cpu", "`cpu`, `cuda` or `auto` (cuda when available); CPU results are deterministic")
     progress: Bool = _f(False, "a per-epoch progress bar per unit")
     max_identification_samples: Int(100, null=True) = _f(
@@ -236,7 +323,7 @@ class SplitOptions(Section):
 
     n_train: Int(2) = _f(15, "training clips per twin split")
     n_test: Int(1) = _f(15, "test clips per twin split")
-    val_by: OneOf(("benchmark.data.splits", "VAL_MODES")) = _f(
+    val_by: OneOf(_val_modes) = _f(
         "clip", "validation by whole clips (`clip`: leave-run-out, the default; for the UR10e and dataset folders "
                 "too) or the last 20 % of each (`block`); captions say which")
 
@@ -245,10 +332,10 @@ class Ur10e(Section):
     """The UR10e recordings (dataset `ur10e`, README "Real data")."""
 
     root: Str = _f("", "UR10e folder (`\"\"`: `../shared/data/ur10e`)")
-    gains: OneOf(("benchmark.data.ur10e", "GAIN_SETS")) = _f("drvGains", "drive gains")
+    gains: OneOf(_ur10e_gains) = _f("drvGains", "drive gains")
     decimate: Int(1) = _f(4, "keep every n-th sample")
     folds: Int(2, 18) = _f(3, "leave-runs-out folds of `excitation_iid` (of the 18 unloaded runs)")
-    splits: List(OneOf(("benchmark.datasets.ur10e", "SPLITS"))) = _f(
+    splits: List(OneOf(_ur10e_splits)) = _f(
         ["excitation_iid", "motion_transfer", "load_transfer"],
         "the regime splits to run: `excitation_iid`, `motion_transfer` (point-to-point and one-joint-at-a-time "
         "runs), `load_transfer`")
@@ -298,7 +385,7 @@ class Excitation(Section):
     n_grid: Int(10) = _f(200, "time grid of the optimisation [samples per period]")
     starts: Int(1) = _f(2, "multi-starts of the optimiser")
     seed: Int(0) = _f(0, "seed of the starts")
-    criterion: OneOf(("identification.excitation", "CRITERIA")) = _f(
+    criterion: OneOf(_criteria) = _f(
         "cond", "the criterion minimised (`cond`: condition number, `logdet`)")
     max_iter: Int(1) = _f(300, "IPOPT iterations per start")
     time_limit_s: Num(0.0, strict_lo=True) = _f(60.0, "wall-time limit per start [s]")
@@ -327,7 +414,7 @@ class Contacts(Section):
     """The injected twin contacts (`benchmark/detection/contacts.py`, its `ContactConfig` checks the durations)."""
 
     seed: Int(0) = _f(0, "seed of the placement")
-    kinds: List(OneOf(("benchmark.detection.contacts", "KINDS"))) = _f(["impulse", "sustained"], "contact kinds")
+    kinds: List(OneOf(_contact_kinds)) = _f(["impulse", "sustained"], "contact kinds")
     levels: List(Num(0.0, strict_lo=True)) = _f([0.05, 0.1, 0.2, 0.4], "contact torque levels [fraction of each "
                                                                           "joint's max torque]")
     impulse_s: Num(0.0, strict_lo=True) = _f(0.08, "length of an impulse [s] (at least one sample)")
@@ -346,9 +433,8 @@ class Observer(Section):
 
     enabled: Bool = _f(True, "score it")
     gain_hz: Num(0.0, strict_lo=True) = _f(5.0, "observer gain [Hz]")
-    method: OneOf(("identification.identify", "METHODS")) = _f("lmi", "identification method of its model")
-    friction: OneOf(("identification.friction", "FRICTION_MODELS"),
-                    ("identification.friction", "FRICTION_ALIASES")) = _f(
+    method: OneOf(_methods) = _f("lmi", "identification method of its model")
+    friction: OneOf(_frictions) = _f(
         "viscous_coulomb", "friction model of its model")
     rotor_inertia: Bool = _f(True, "identify the reflected rotor inertia")
 
@@ -375,7 +461,7 @@ class Detection(Section):
     guard_s: Num(0.0) = _f(1.0, "samples after a contact left out of the false-alarm count [s]")
     min_events: Int(1) = _f(5, "thresholds are read off the data when it holds this many events, else extrapolated "
                                "with `tail`")
-    tail: OneOf(("benchmark.detection.detector", "TAILS")) = _f("exponential", "the tail model of the extrapolation")
+    tail: OneOf(_tails) = _f("exponential", "the tail model of the extrapolation")
     roc_factors: Annotated[tuple[Num(0.0, strict_lo=True), Num(0.0, strict_lo=True), Int(2)],
                            Expect("a JSON list [lo, hi, n]: numbers > 0 and an integer >= 2")] = _f(
         [0.1, 10.0, 25], "ROC sweep: thresholds x geomspace(lo, hi, n)")
@@ -416,7 +502,7 @@ class Settings(Section):
     profile: Str = _f("paper", "name written into the results")
     dataset: Annotated[StrictStr, Expect("a dataset plugin name (`twin`, `ur10e`) or a dataset folder")] = _f(
         "twin", "a dataset plugin (`twin`, `ur10e`) or a dataset folder (see docs/datasets.md)")
-    executor: OneOf(("benchmark.executors", "EXECUTORS")) = _f(
+    executor: OneOf(_executors) = _f(
         "local", "`serial` (one process), `local` (a process pool, one worker per CPU, 1 torch thread each) or `ray`")
     ray: Ray = _sec(Ray, Ray.__doc__)
     seeds: List(Int(0)) = _f([0, 1, 2], "training seeds of every learned unit (spread over seeds is reported)")
@@ -426,7 +512,7 @@ class Settings(Section):
     splits: List(Str) = _f(["low_speed_multi_load", "multi_speed_low_load", "multi_speed_high_load"],
                            "twin splits (`benchmark/data/splits.py`); other datasets define their own (setting it for "
                            "them: all of their split names)")
-    accel_filter: Annotated[dict[str, OneOf(("benchmark.data.preprocess", "FILTERS"))],
+    accel_filter: Annotated[dict[str, OneOf(_filters)],
                             Expect("an object task -> filter (causal, zero_phase)")] = _f(
         {"forecast": "causal", "forecast_planned": "causal", "inverse_dynamics": "zero_phase"},
         "acceleration filter per task (`causal` or `zero_phase`)")
