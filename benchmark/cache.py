@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import socket
 import time
@@ -21,6 +22,8 @@ from functools import cache
 from pathlib import Path
 
 from benchmark.store import REPO_ROOT, atomic_write_text
+
+logger = logging.getLogger(__name__)
 
 FORMAT = "torquebench-record-v1"
 
@@ -42,7 +45,7 @@ def save_checked(path: Path, key: dict, record: dict) -> None:
     atomic_write_text(Path(path), json.dumps(blob, indent=1, sort_keys=True) + "\n")
 
 
-def load_checked(path: Path, key: dict, log=print) -> dict | None:
+def load_checked(path: Path, key: dict) -> dict | None:
     """The cached record at ``path`` if it is whole, belongs to ``key`` and passes its checksum; else None (the bad
     file is named in the log and removed)."""
     path = Path(path)
@@ -61,7 +64,7 @@ def load_checked(path: Path, key: dict, log=print) -> dict | None:
         elif blob.get("checksum") != checksum(blob["record"]):
             why = "fails its checksum (edited or corrupted)"
     if why is not None:
-        log(f"cache: discarding {path} -- {why}; recomputing")
+        logger.info(f"cache: discarding {path} -- {why}; recomputing")
         try:
             path.unlink()
         except OSError:
@@ -101,10 +104,9 @@ class RunLock:
     run lasts; ``out/.run.owner`` names the holder (host, pid, start time) for the message a second run gets. The OS
     drops the lock when its process ends, however it ends, so a lock of a dead run is never in the way."""
 
-    def __init__(self, out: Path, log=print) -> None:
+    def __init__(self, out: Path) -> None:
         self.path = Path(out) / ".run.lock"
         self.owner_path = Path(out) / ".run.owner"
-        self.log = log
         self._lock = None
 
     @property

@@ -9,6 +9,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from benchmark.logs import configure_logging
+
 #: command -> (module, function taking argv, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {
     "run": ("benchmark.experiment", "cli_main", "the benchmark: identification, predictors, tables, PDF report"),
@@ -43,6 +45,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"unknown command {cmd!r}\n\n{usage()}", file=sys.stderr)
         return 2
     module, func, _ = COMMANDS[cmd]
+    configure_logging()
     with blas_pinned():
         return int(getattr(importlib.import_module(module), func)(rest) or 0)
 

@@ -283,6 +283,9 @@ def load_run(out_dir: Path) -> dict:
 
 
 def cli_main(argv: list[str] | None = None) -> int:
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     ap = argparse.ArgumentParser(prog="python -m benchmark compare",
                                  description="One comparison across finished benchmark runs (results.json).")
     ap.add_argument("out_dirs", nargs="+", help="output folders of finished runs")

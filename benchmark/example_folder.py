@@ -221,6 +221,9 @@ def generate(out: str | Path, seed: int = 0, robot_source: str = "auto") -> Path
 
 def cli_main(argv: list[str] | None = None) -> int:
     """Entry point: write the folder, print what it holds."""
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     ap = argparse.ArgumentParser(prog="python -m benchmark example-folder", description=__doc__.split("\n")[0])
     ap.add_argument("out", help="folder to write (created)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the truth's perturbation, motions and noise")

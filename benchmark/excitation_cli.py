@@ -88,6 +88,9 @@ def format_table(res: ExcitationResult) -> str:
 
 def cli_main(argv: Sequence[str] | None = None) -> int:
     """``python -m benchmark excitation [options]``: optimise, print per-start progress and the table, save."""
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     p = argparse.ArgumentParser(prog="python -m benchmark excitation", description=__doc__.split("\n")[0])
     p.add_argument("--robot", default="cura6", help="'cura6' or a URDF path")
     p.add_argument("--harmonics", type=int, default=5)

@@ -29,6 +29,7 @@ is :func:`numerics`, part of every unit's key.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import signal
 import sys
@@ -41,6 +42,8 @@ from pathlib import Path
 from benchmark.run_options import ray_available  # noqa: F401 (re-exported; the one definition)
 from benchmark.stages.context import RunContext
 from learners.training import available_cpus  # noqa: F401 (re-exported; the one definition)
+
+logger = logging.getLogger(__name__)
 
 EXECUTORS = ("serial", "local", "ray")
 #: a unit's (index, record) as each finishes
@@ -325,7 +328,7 @@ class _Pool:
         return time.perf_counter() - t0
 
 
-def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | None = None, log=print) -> Results:
+def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | None = None) -> Results:
     """The pool; a broken pool (a worker died) fails every unit in it, so each of those is retried once *alone*
     in a fresh one-worker pool: the unit that killed its worker is failed, the others finish. On an interrupt
     (:class:`RunInterrupted`, or the generator closed) the workers are stopped before the exception goes on."""
@@ -337,7 +340,7 @@ def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | Non
     n_threads = unit_threads(ctx.cfg)
     n = max(1, min(workers or available_cpus(), len(todo)))
     if workers and workers > n:
-        log(f"--workers {workers}: capped at {n} (the units to compute)")
+        logger.info(f"--workers {workers}: capped at {n} (the units to compute)")
     broken: list[int] = []
     try:
         pool = _Pool(n, n_threads)
@@ -353,11 +356,11 @@ def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | Non
                         broken.append(futs[f])
         except BaseException:
             took = pool.stop()
-            log(f"stopped {n} worker(s) in {took:.1f} s")
+            logger.info(f"stopped {n} worker(s) in {took:.1f} s")
             raise
         pool.executor.shutdown(wait=True)
         for i in sorted(broken):
-            log(f"a worker died; retrying {units[i].label()} alone")
+            logger.info(f"a worker died; retrying {units[i].label()} alone")
             solo = _Pool(1, n_threads)
             try:
                 rec = solo.executor.submit(_work, units[i]).result()
@@ -376,8 +379,8 @@ def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | Non
 # --- ray -----------------------------------------------------------------------------------------------------------
 
 
-def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None = None, num_cpus: int | None = None,
-            log=print) -> Results:
+def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None = None,
+            num_cpus: int | None = None) -> Results:
     try:
         import ray
     except ImportError as exc:
@@ -415,7 +418,7 @@ def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None 
             if started:
                 ray.shutdown()
                 started = False
-        log(f"stopped the Ray tasks in {time.perf_counter() - t0:.1f} s")
+        logger.info(f"stopped the Ray tasks in {time.perf_counter() - t0:.1f} s")
         raise
     finally:
         if started:

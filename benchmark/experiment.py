@@ -29,6 +29,7 @@ the window sweep compares equal samples too; persistence is always a row of the 
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import platform
 import sys
@@ -45,6 +46,8 @@ from benchmark.data.schema import BadInputError
 from benchmark.executors import EXECUTORS
 from benchmark.store import REPO_ROOT, atomic_write_json
 from learners.training import DEVICES
+
+logger = logging.getLogger(__name__)
 
 DEFAULT_OUT = REPO_ROOT / "reports" / "out"
 
@@ -133,14 +136,13 @@ def versions() -> str:
 class Runner:
     """Runs the stages of one configuration into ``out_dir``."""
 
-    def __init__(self, cfg: dict, out_dir: Path = DEFAULT_OUT, resume: bool = True, log=print,
+    def __init__(self, cfg: dict, out_dir: Path = DEFAULT_OUT, resume: bool = True,
                  executor: str | None = None, workers: int | None = None) -> None:
         from benchmark import datasets
 
         self.cfg = cfg
         self.out = Path(out_dir)
         self.resume = resume
-        self.log = log
         self.executor = executor or cfg["executor"]
         if self.executor not in EXECUTORS:
             raise config_mod.ConfigError(f"executor {self.executor!r}; expected one of {', '.join(EXECUTORS)}")
@@ -174,7 +176,7 @@ class Runner:
         splits, ids = getattr(self, "splits", None), getattr(self, "data_ids", None)
         if ctx is None or ctx.splits is not splits or ctx.data_ids is not ids:
             ctx = self._ctx = RunContext(
-                cfg=self.cfg, dataset=self.dataset, splits=splits, data_ids=ids, out=self.out, log=self.log,
+                cfg=self.cfg, dataset=self.dataset, splits=splits, data_ids=ids, out=self.out,
                 resume=self.resume, numerics=executors.numerics(executors.unit_threads(self.cfg)),
                 _robot=None if ctx is None else ctx._robot)
         return ctx
@@ -182,7 +184,7 @@ class Runner:
     # --- stage timing --------------------------------------------------------------------------------------------
     def _stage(self, name: str, fn, *args, **kw):
         t0 = time.perf_counter()
-        self.log(f"== stage {name} ==")
+        logger.info(f"== stage {name} ==")
         out = fn(*args, **kw)
         self.stage_times[name] = self.stage_times.get(name, 0.0) + time.perf_counter() - t0
         return out
@@ -198,7 +200,7 @@ class Runner:
     def _finish(self, unit: Unit, rec: dict, bar) -> dict:
         if rec.get("status") == "failed":
             self.n_failed += 1
-            self.log(f"unit FAILED: {unit.label()}: {rec.get('failure')}")
+            logger.info(f"unit FAILED: {unit.label()}: {rec.get('failure')}")
         else:
             from benchmark.stages import score as score_stage
             from benchmark.stages.units import OUTPUTS
@@ -207,7 +209,7 @@ class Runner:
             mae = float(np.abs(outs["pred"] - outs["y"]).mean(axis=0).sum()) if outs else float("nan")
             rec = score_stage.store(self.context(), unit, rec)
             cache_mod.save_checked(self.unit_path(unit), self.unit_ident(unit), rec)
-            self.log(f"unit done: {unit.label()} [{rec.get('status')}] sum MAE "
+            logger.info(f"unit done: {unit.label()} [{rec.get('status')}] sum MAE "
                      f"{mae:.3f} Nm in {rec.get('wall_s', 0.0):.1f} s")
         bar.update(1)
         bar.set_postfix_str(f"failed {self.n_failed}")
@@ -219,12 +221,12 @@ class Runner:
         from benchmark import artifacts
 
         path = self.unit_path(unit)
-        rec = cache_mod.load_checked(path, self.unit_ident(unit), self.log)
+        rec = cache_mod.load_checked(path, self.unit_ident(unit))
         if rec is None:
             return None
         why = artifacts.check(self.out, rec.get("artifacts"))
         if why is not None:
-            self.log(f"cache: discarding {path} -- {why}; recomputing")
+            logger.info(f"cache: discarding {path} -- {why}; recomputing")
             path.unlink(missing_ok=True)
             return None
         return rec
@@ -242,7 +244,7 @@ class Runner:
                     self.n_cached += 1
                     continue
             todo.append(i)
-        self.log(f"{len(units)} units: {self.n_cached} from the cache, {len(todo)} to compute "
+        logger.info(f"{len(units)} units: {self.n_cached} from the cache, {len(todo)} to compute "
                  f"({self.executor} executor)")
         bar = tqdm(total=len(units), initial=self.n_cached, desc="units", unit="unit", file=sys.stderr,
                    dynamic_ncols=True)
@@ -251,9 +253,9 @@ class Runner:
             it = executors.run_serial(ctx, units, todo, on_start=lambda i: bar.set_description_str(
                 units[i].label()[:60]))
         elif self.executor == "local":
-            it = executors.run_local(ctx, units, todo, self.workers, self.log)
+            it = executors.run_local(ctx, units, todo, self.workers)
         else:
-            it = executors.run_ray(ctx, units, todo, self.cfg["ray"]["address"] or None, self.workers, self.log)
+            it = executors.run_ray(ctx, units, todo, self.cfg["ray"]["address"] or None, self.workers)
         try:
             for i, rec in it:
                 records[i] = self._finish(units[i], rec, bar)
@@ -270,7 +272,7 @@ class Runner:
 
         with executors.stop_on_signals(), executors.pinned_threads(executors.unit_threads(self.cfg)):
             self.check_inputs()  # a bad dataset file fails here: no lock taken, no earlier output touched
-            with cache_mod.RunLock(self.out, self.log):
+            with cache_mod.RunLock(self.out):
                 return self._run()
 
     def _run(self) -> Path:
@@ -296,7 +298,7 @@ class Runner:
             results["identification"] = self._stage("identification", ident_stage.identification_stage, ctx,
                                                     design)
         units = enumerate_units(self.cfg, self.dataset)
-        self.log(f"{len(units)} units of work ({sum(u.group == 'main' for u in units)} for the main tables)")
+        logger.info(f"{len(units)} units of work ({sum(u.group == 'main' for u in units)} for the main tables)")
         records = self._stage("predictors", self.run_units, units)
         records = self._stage("scoring", score_stage.score_records, ctx, units, records)
         results["records"] = records
@@ -329,19 +331,19 @@ class Runner:
         results["run"]["stage_times"] = self.stage_times
         results["run"]["wall_s"] = time.perf_counter() - t_start
         atomic_write_json(self.out / "results.json", results)
-        self.log("\nwall time per stage:")
+        logger.info("\nwall time per stage:")
         for k, v in self.stage_times.items():
-            self.log(f"  {k:<16} {v:8.1f} s")
-        self.log(f"  {'total':<16} {results['run']['wall_s']:8.1f} s")
+            logger.info(f"  {k:<16} {v:8.1f} s")
+        logger.info(f"  {'total':<16} {results['run']['wall_s']:8.1f} s")
         if self.n_failed:
-            self.log(f"{self.n_failed} unit(s) FAILED (see the report's failure page); exit status 1")
-        self.log(f"report: {pdf}")
+            logger.info(f"{self.n_failed} unit(s) FAILED (see the report's failure page); exit status 1")
+        logger.info(f"report: {pdf}")
         return pdf
 
     def _load_dataset(self) -> None:
         self.splits, self.data_ids = {}, {}
         for s in self.dataset.variants(self.cfg):
-            self.splits[s], self.data_ids[s] = self.dataset.load(self.cfg, s, self.log)
+            self.splits[s], self.data_ids[s] = self.dataset.load(self.cfg, s)
 
     def check_inputs(self) -> None:
         """The dataset stage, run once before the run takes its lock or touches its output folder: the robot and
@@ -354,6 +356,9 @@ class Runner:
 
 
 def cli_main(argv: list[str] | None = None) -> int:
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     from benchmark import datasets
 
     ap = argparse.ArgumentParser(prog="python -m benchmark run", description="Run the torquebench benchmark.")

@@ -36,10 +36,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import re
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -48,6 +49,8 @@ import numpy as np
 from benchmark.data.preprocess import FILTERS
 from benchmark.data.schema import BadInputError, Clip
 from identification.identify import METHODS as _SOLVERS
+
+logger = logging.getLogger(__name__)
 
 #: columns groups ``<prefix>1..n`` regrouped into one (T, n) array of ``clip.extra``; a partial group is an error
 ACCEL_PREFIX = "qdd"
@@ -93,7 +96,7 @@ def group_joint_columns(clip: Clip, n: int) -> Clip:
     return replace(clip, extra=extra)
 
 
-def load_clip(path: str | Path, robot, repair: bool = False, log: Callable[[str], object] = print,
+def load_clip(path: str | Path, robot, repair: bool = False,
               meta=None, gains_from: str | None = None) -> Clip:
     """One clip in the generic schema for ``robot`` (:func:`benchmark.data.generic.load_table`), joint column
     groups stacked (:func:`group_joint_columns`); with ``repair`` every dropped row is reported through ``log``.
@@ -105,7 +108,7 @@ def load_clip(path: str | Path, robot, repair: bool = False, log: Callable[[str]
 
     clip, report = load_table(path, robot, repair=repair, meta=meta)
     if report.dropped_rows:
-        log(str(report))
+        logger.warning(str(report))
     if gains_from is not None and clip.current is not None and np.array_equal(clip.tau, clip.current):
         raise BadInputError(f"{path}: holds motor current (i1..i{robot.n}) but no torque columns (tau1..tau{robot.n})"
                             f", and no drive gains [Nm/A] were given ({gains_from}) to convert it")
@@ -202,7 +205,7 @@ def variants_of(methods: Sequence[str] | None, frictions: Sequence[str] | None) 
 
 def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tuple[str, str, str]], *,
                      rotor_inertia: bool = False, moving: bool = True, reference_labels: dict[str, str] | None = None,
-                     val_parts: dict[str, np.ndarray] | None = None, log: Callable[[str], object] = print) -> dict:
+                     val_parts: dict[str, np.ndarray] | None = None) -> dict:
     """Identify every variant on ``train``, score it with the prior and the reference torques on ``val``.
 
     Returns ``{"n_train", "n_val", "files_train", "files_val", "acceleration_train", "acceleration_val",
@@ -247,9 +250,9 @@ def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tup
         if model.theta is not None:
             e["masses_kg"] = model.standard_params()[::10].tolist()
             e["min_pseudo_inertia_eig"] = model.min_pseudo_inertia_eigs().tolist()
-        log(f"  {label}: {model.base.rank} base parameters, cond(W_b) = {e['cond_base_regressor']:.3g}, training "
-            "residual RMS [Nm] " + " ".join(f"{x:.2f}" for x in model.residual_rms)
-            + (", link masses [kg] " + " ".join(f"{x:.2f}" for x in e["masses_kg"]) if "masses_kg" in e else ""))
+        masses = (", link masses [kg] " + " ".join(f"{x:.2f}" for x in e["masses_kg"])) if "masses_kg" in e else ""
+        logger.info(f"  {label}: {model.base.rank} base parameters, cond(W_b) = {e['cond_base_regressor']:.3g}, "
+                    "training residual RMS [Nm] " + " ".join(f"{x:.2f}" for x in model.residual_rms) + masses)
         res["models"][label] = e
         models[label] = model
     for key, ref in val.references.items():
@@ -377,7 +380,7 @@ def robot_from_args(args: argparse.Namespace):
     return robot
 
 
-def run_command(args: argparse.Namespace, log: Callable[[str], object] = print) -> dict:
+def run_command(args: argparse.Namespace) -> dict:
     """The identify command on parsed arguments; raises on bad input (see :func:`cli_main`)."""
     robot = robot_from_args(args)
     cutoff = 2.0 if args.cutoff_hz is None else float(args.cutoff_hz)
@@ -393,7 +396,7 @@ def run_command(args: argparse.Namespace, log: Callable[[str], object] = print) 
         raise IdentifyError(f"--resample-hz {rate}: expected a rate > 0 [Hz]")
 
     def load(path: str) -> Clip:
-        clip = load_clip(path, robot, args.repair, log, gains_from=gains_from)
+        clip = load_clip(path, robot, args.repair, gains_from=gains_from)
         if rate is None:
             return clip
         from benchmark.data.preprocess import resample_clip
@@ -402,32 +405,35 @@ def run_command(args: argparse.Namespace, log: Callable[[str], object] = print) 
             clip = resample_clip(clip, rate)
         except ValueError as exc:
             raise IdentifyError(f"{path}: --resample-hz: {exc}") from exc
-        log(f"{path}: resampled from {clip.meta.extra['resampled_from_hz']:.4g} Hz to {rate:g} Hz (anti-alias "
-            "filtered)")
+        print(f"{path}: resampled from {clip.meta.extra['resampled_from_hz']:.4g} Hz to {rate:g} Hz (anti-alias "
+              "filtered)")
         return clip
 
     train = samples_of([load(p) for p in args.train], args.filter, cutoff, references=False)
     val = samples_of([load(p) for p in args.validate], args.filter, cutoff)
     for note in robot.notes:
-        log(f"{args.urdf}: {note}")
-    log(f"{robot.name}: {robot.n} joints ({', '.join(robot.joint_names)})"
-        + (f", locked {dict(robot.locked_joints)}" if robot.locked_joints else ""))
-    res = identify_samples(robot, train, val, variants, rotor_inertia=args.rotor_inertia, moving=args.moving, log=log)
+        print(f"{args.urdf}: {note}")
+    print(f"{robot.name}: {robot.n} joints ({', '.join(robot.joint_names)})"
+          + (f", locked {dict(robot.locked_joints)}" if robot.locked_joints else ""))
+    res = identify_samples(robot, train, val, variants, rotor_inertia=args.rotor_inertia, moving=args.moving)
     res["resample_hz"] = rate
-    log(format_report(res))
+    print(format_report(res))
     if args.out:
         label = next(lbl for lbl, m, _ in variants if m == "lmi")
         res["_models"][label].to_urdf(args.out)
         res["urdf"] = {"path": str(args.out), "model": label}
-        log(f"identified URDF ({label}) written to {args.out}")
+        print(f"identified URDF ({label}) written to {args.out}")
     if args.json:
         Path(args.json).write_text(json.dumps(jsonable(res), indent=2))
-        log(f"results written to {args.json}")
+        print(f"results written to {args.json}")
     return res
 
 
 def cli_main(argv: list[str] | None = None) -> int:
     """Entry point; exit status 0, or 2 with one ``error:`` line for bad input (argparse's own errors too)."""
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     args = build_parser().parse_args(argv)
     from benchmark.run_options import check_writable_file
 

@@ -49,6 +49,9 @@ def model_text(payload_kg: float = 0.0) -> str:
 
 
 def cli_main(argv: list[str] | None = None) -> int:
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     ap = argparse.ArgumentParser(prog="python -m benchmark model", description=__doc__)
     ap.add_argument("--payload", type=float, default=0.0, help="payload at the flange [kg]")
     args = ap.parse_args(argv)

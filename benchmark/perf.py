@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import gc
 import importlib
+import logging
 import os
 import sys
 import time
@@ -48,6 +49,8 @@ from identification import regressor as reg
 from identification.cura6 import cura6
 from identification.robot import RobotModel
 from identification.urdf import from_urdf
+
+logger = logging.getLogger(__name__)
 
 REPO = Path(__file__).resolve().parents[1]
 UR10E_URDF = default_root() / "ur10e.urdf"
@@ -298,7 +301,7 @@ def executors_section(profile: str) -> None:
     for ex in ("serial", "local"):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            Runner(config.load(profile), Path(tmp), resume=False, log=lambda *a: None, executor=ex).run()
+            Runner(config.load(profile), Path(tmp), resume=False, executor=ex).run()
             walls[ex] = time.perf_counter() - t0
         print(f"  {ex:<8} {walls[ex]:8.1f} s")
     print(f"  local speed-up over serial: x{walls['serial'] / walls['local']:.2f} ({os.cpu_count()} CPUs)")

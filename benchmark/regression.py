@@ -18,12 +18,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from benchmark.store import REPO_ROOT, atomic_write_json
+
+logger = logging.getLogger(__name__)
 
 REFERENCE = REPO_ROOT / "tests" / "reference" / "quick_metrics.json"
 DET_RTOL = 2e-3
@@ -136,16 +139,19 @@ def deterministic_rows(metrics: dict[str, dict]) -> set[str]:
     return {k for k, v in metrics.items() if v.get("n_seeds", 0) > 1 and v.get("sum_mae_std") == 0.0}
 
 
-def run_quick(out_dir: Path, log=print) -> list[dict]:
+def run_quick(out_dir: Path) -> list[dict]:
     """Run the quick profile into ``out_dir``; return its unit records."""
     from benchmark import config
     from benchmark.experiment import Runner
 
-    Runner(config.load("quick"), out_dir, resume=False, log=log).run()
+    Runner(config.load("quick"), out_dir, resume=False).run()
     return json.loads((out_dir / "results.json").read_text())["records"]
 
 
 def cli_main(argv: list[str] | None = None) -> int:
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     ap = argparse.ArgumentParser(prog="python -m benchmark bless", description="Rewrite the metric references "
                                  "from a fresh quick-profile run (after an intended change).")
     ap.add_argument("--out", default=None, help="run folder (default: a temporary folder)")

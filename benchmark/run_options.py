@@ -11,12 +11,15 @@ lock (each raises :class:`benchmark.config.ConfigError`, exit status 2, within ~
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
 import tempfile
 from pathlib import Path
 
 from benchmark.errors import ConfigError
+
+logger = logging.getLogger(__name__)
 
 #: seconds a Ray address gets to accept a TCP connection
 CONNECT_TIMEOUT_S = 1.5
@@ -88,7 +91,7 @@ def check_ray(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
                           f"({exc.__class__.__name__}: {exc}); is the cluster running?") from None
 
 
-def check_workers(workers: int | None, executor: str, ray_address: str, log=print) -> int | None:
+def check_workers(workers: int | None, executor: str, ray_address: str) -> int | None:
     """``--workers`` >= 1, capped at the CPUs where it sets processes or CPUs of this machine; returns it."""
     from learners.training import available_cpus
 
@@ -99,7 +102,7 @@ def check_workers(workers: int | None, executor: str, ray_address: str, log=prin
     local = executor == "local" or (executor == "ray" and not ray_address)
     cpus = available_cpus()
     if local and workers > cpus:
-        log(f"--workers {workers}: capped at {cpus} (the CPUs this process may use)")
+        logger.info(f"--workers {workers}: capped at {cpus} (the CPUs this process may use)")
         return cpus
     return workers
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +49,8 @@ from benchmark.identify_cli import VARIANTS
 from identification.payload import identify_payload
 from identification.urdf import from_urdf
 
+logger = logging.getLogger(__name__)
+
 VALIDATION_FILE = "validation_data/ur-20_01_17-ptp_10_points.csv"
 PAYLOAD_PAIR = ("identification_data/ur-20_02_19_14harm50sec.csv",
                 "identification_data/ur-20_02_19_14harm50secLoad.csv")
@@ -55,6 +58,8 @@ PAYLOAD_PAIR = ("identification_data/ur-20_02_19_14harm50sec.csv",
 PAYLOAD_PAIR_CHECK = ("identification_data/ur-20_02_19_15harm50sec.csv",
                       "identification_data/ur-20_02_19_15harm50secLoad.csv")
 STATED_PAYLOAD_KG = 2.805
+
+
 
 @dataclass
 class Samples:
@@ -68,13 +73,13 @@ class Samples:
     files: list[str] = field(default_factory=list)
 
 
-def load_samples(paths: list[Path], gains: np.ndarray, filter: str = "zero_phase", log=print) -> Samples:
+def load_samples(paths: list[Path], gains: np.ndarray, filter: str = "zero_phase") -> Samples:
     """Load, repair (reporting every dropped row), derive acceleration per file, concatenate."""
     parts: list[tuple[Clip, np.ndarray]] = []
     for p in paths:
         clip, report = load_ur10e_csv_report(p, repair=True, gains=gains)
         if report.dropped_rows:
-            log(str(report))
+            logger.warning(str(report))
         parts.append((clip, acceleration(clip.t, clip.qd, kind=filter)))
     has_des = all("tau_des" in c.extra for c, _ in parts)
     return Samples(
@@ -92,7 +97,7 @@ def identification_files(root: Path) -> list[Path]:
 
 def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_phase",
         variants: tuple[tuple[str, str, str], ...] = VARIANTS, files: list[Path] | None = None,
-        payload: bool = True, payload_crosscheck: bool = True, log=print) -> dict:
+        payload: bool = True, payload_crosscheck: bool = True) -> dict:
     """The whole chain on the UR10e files with one gain set: the ``identify`` core
     (:func:`benchmark.identify_cli.identify_samples`: prior row, every variant, the vendor's ``tau_des``, all and
     moving samples) on the unloaded runs (or ``files``) against the point-to-point run, then the payload estimates
@@ -110,39 +115,40 @@ def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_p
     def load(p: Path) -> Clip:
         clip, report = load_ur10e_csv_report(p, repair=True, gains=g)
         if report.dropped_rows:
-            log(str(report))
+            logger.warning(str(report))
         return clip
 
     train = samples_of([load(p) for p in files], filter, references=False)
     val = samples_of([load(root / VALIDATION_FILE)], filter)
-    log(f"UR10e identification (MEASURED data, torque = {gains} x current, acceleration: {filter} 2 Hz Butterworth"
-        f" + difference): {len(files)} unloaded runs, {len(train)} samples")
+    logger.info(f"UR10e identification (MEASURED data, torque = {gains} x current, acceleration: {filter} 2 Hz "
+                f"Butterworth + difference): {len(files)} unloaded runs, {len(train)} samples")
     res = identify_samples(robot, train, val, variants, rotor_inertia=True, moving=True,
-                           reference_labels={"tau_des": "vendor tau_des"}, log=log)
+                           reference_labels={"tau_des": "vendor tau_des"})
     res["gains"], res["filter"] = gains, filter
-    log(format_report(res, title=f"\nvalidation on {Path(VALIDATION_FILE).name} (MEASURED UR10e, gains {gains})"))
+    title = f"\nvalidation on {Path(VALIDATION_FILE).name} (MEASURED UR10e, gains {gains})"
+    logger.info(format_report(res, title=title))
     if payload:
-        res["payload"] = payload_estimates(root, filter, log)
+        res["payload"] = payload_estimates(root, filter)
         if payload_crosscheck:
-            res["payload_crosscheck"] = payload_estimates(root, filter, log, pair=PAYLOAD_PAIR_CHECK)
+            res["payload_crosscheck"] = payload_estimates(root, filter, pair=PAYLOAD_PAIR_CHECK)
     res["time_s"] = time.perf_counter() - t0
     return res
 
 
-def payload_estimates(root: Path, filter: str = "zero_phase", log=print,
+def payload_estimates(root: Path, filter: str = "zero_phase",
                       pair: tuple[str, str] = PAYLOAD_PAIR) -> dict:
     """Payload from an unloaded/loaded pair (default the 14-harmonic one), once per gain set."""
     out = {}
     for name, g in GAIN_SETS.items():
         robot = from_urdf(root / "ur10e.urdf", drive_gain=g, name="ur10e")
-        u = load_samples([root / pair[0]], g, filter, log)
-        lo = load_samples([root / pair[1]], g, filter, log)
+        u = load_samples([root / pair[0]], g, filter)
+        lo = load_samples([root / pair[1]], g, filter)
         est = identify_payload(robot, (u.q, u.qd, u.qdd, u.tau), (lo.q, lo.qd, lo.qdd, lo.tau),
                                friction="viscous_coulomb", rotor_inertia=True)
         out[name] = {"mass_kg": est.mass, "mass_se_kg": est.mass_se, "com_m": est.com.tolist(),
                      "com_se_m": est.com_se.tolist(), "error_pct": 100 * (est.mass / STATED_PAYLOAD_KG - 1),
                      "gains": np.asarray(g).tolist()}
-        log(f"payload ({Path(pair[1]).stem} vs unloaded, gains {name}): m = {est.mass:.3f} +- "
+        logger.info(f"payload ({Path(pair[1]).stem} vs unloaded, gains {name}): m = {est.mass:.3f} +- "
             f"{est.mass_se:.3f} kg (stated {STATED_PAYLOAD_KG} kg, {out[name]['error_pct']:+.1f}%), "
             f"com = [{', '.join(f'{x:.3f}' for x in est.com)}] +- [{', '.join(f'{x:.3f}' for x in est.com_se)}] m"
             " in the wrist-3 frame (point mass)")
@@ -154,6 +160,9 @@ def cli_main(argv: list[str] | None = None) -> int:
     files -- the unloaded identification runs, the point-to-point validation run, ``ur10e.urdf`` -- with reflected
     rotor inertia, the moving-samples table and the vendor's ``tau_des`` as a reference row, once per gain set; then
     the payload estimates. Exit status 2 with one ``error:`` line for a missing folder or bad input."""
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     from benchmark.identify_cli import jsonable
 
     ap = argparse.ArgumentParser(prog="python -m benchmark identify-ur10e", description=__doc__.split("\n")[0])
@@ -177,7 +186,7 @@ def cli_main(argv: list[str] | None = None) -> int:
             raise FileNotFoundError(f"UR10e data folder not found: {root} (see README 'Real data')")
         for k, gs in enumerate(gain_sets):
             last = k == len(gain_sets) - 1
-            out[gs] = run(root, gs, args.filter, payload=last and not args.no_payload, log=print)
+            out[gs] = run(root, gs, args.filter, payload=last and not args.no_payload)
     except (FileNotFoundError, ValueError) as exc:  # BadInputError is a ValueError
         print(f"error: {exc}")
         return 2

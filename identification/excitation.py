@@ -44,6 +44,7 @@ Collisions with the environment or the arm itself are not modelled: run the resu
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import time
@@ -59,6 +60,8 @@ from identification.base import BaseParameters, base_parameters
 from identification.files import atomic_write_text
 from identification.regressor import DEFAULT_COULOMB_EPS, stack, torque_regressor
 from identification.symbolic import torque_regressor_function
+
+logger = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from identification.robot import RobotModel
@@ -461,13 +464,13 @@ def optimise_excitation(robot: RobotModel, harmonics: int = 5, period_s: float =
                         scaling: str = "none", friction: Sequence[str] = (), rest: bool = False, max_iter: int = 300,
                         time_limit_s: float = 60.0, n_random: int | None = None,
                         base: BaseParameters | None = None, coulomb_eps: float = DEFAULT_COULOMB_EPS,
-                        progress=print, print_level: int = 0) -> ExcitationResult:
+                        print_level: int = 0) -> ExcitationResult:
     """Multi-start IPOPT optimisation of a Fourier excitation trajectory (see the module docstring).
 
     ``criterion``: ``"cond"`` (smooth surrogate of the condition number) or ``"logdet"`` (D-optimal).
     ``n_grid``: grid points per period (default ``40 harmonics``). ``time_limit_s``: IPOPT wall-time limit per start.
     ``n_random``: random feasible trajectories of the same size to compare with (default ``starts``).
-    ``progress``: called with one line per start (``None`` for silence). Returns the best feasible start.
+    One line per start goes to this module's logger (INFO). Returns the best feasible start.
     """
     if criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
@@ -478,7 +481,7 @@ def optimise_excitation(robot: RobotModel, harmonics: int = 5, period_s: float =
     friction = tuple(friction)
     n_grid = n_grid or GRID_PER_HARMONIC * harmonics
     base = base or base_parameters(robot, friction)
-    say = progress or (lambda _msg: None)
+    say = logger.info
     t_build = time.perf_counter()
     prob = _Problem(robot, harmonics, period_s, n_grid, criterion, scaling, friction, rest, base, max_iter,
                     time_limit_s, coulomb_eps, print_level)

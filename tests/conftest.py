@@ -50,3 +50,37 @@ def _blas_one_thread():
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+class LogMessages:
+    """A live view of the messages the project logged during a test (``caplog`` at INFO): iterate, compare, count."""
+
+    def __init__(self, caplog) -> None:
+        self._caplog = caplog
+
+    def __iter__(self):
+        return iter(self._caplog.messages)
+
+    def __len__(self) -> int:
+        return len(self._caplog.messages)
+
+    def __getitem__(self, i):
+        return self._caplog.messages[i]
+
+    def __eq__(self, other) -> bool:
+        return list(self) == list(other)
+
+    def __repr__(self) -> str:
+        return repr(list(self))
+
+    def clear(self) -> None:
+        self._caplog.clear()
+
+
+@pytest.fixture
+def logs(caplog) -> LogMessages:
+    """What the code under test logged (:mod:`logging`, INFO and above), as a live list of messages."""
+    import logging
+
+    caplog.set_level(logging.INFO)
+    return LogMessages(caplog)

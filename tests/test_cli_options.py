@@ -81,13 +81,12 @@ def test_workers_below_one_are_refused(n, tmp_path, capsys) -> None:
     _refused(["--workers", n], tmp_path / "o", capsys, f"--workers {n}")
 
 
-def test_workers_capped_at_the_cpus_with_a_log_line() -> None:
-    logs: list[str] = []
+def test_workers_capped_at_the_cpus_with_a_log_line(logs) -> None:
     cpus = available_cpus()
-    assert run_options.check_workers(999, "local", "", logs.append) == cpus
+    assert run_options.check_workers(999, "local", "") == cpus
     assert logs == [f"--workers 999: capped at {cpus} (the CPUs this process may use)"]
-    assert run_options.check_workers(1, "local", "", logs.append) == 1 and len(logs) == 1
-    assert run_options.check_workers(999, "ray", "10.0.0.1:6379", logs.append) == 999  # a cluster's CPUs
+    assert run_options.check_workers(1, "local", "") == 1 and len(logs) == 1
+    assert run_options.check_workers(999, "ray", "10.0.0.1:6379") == 999  # a cluster's CPUs
 
 
 def test_unwritable_out_is_refused(tmp_path, capsys) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from benchmark import executors
 from benchmark.experiment import Runner
-from tests.test_run_integrity import TINY, silent, tiny_cfg
+from tests.test_run_integrity import TINY, tiny_cfg
 
 REPO = Path(__file__).resolve().parents[1]
 #: ARX and ridge fits are where BLAS threads changed the digits (issue: 3.6860899546 vs ...287396), a network where
@@ -60,7 +60,7 @@ def test_thread_environment_does_not_change_a_byte(tmp_path) -> None:
     try:
         with threadpool_limits(limits=2):
             torch.set_num_threads(2)
-            Runner(tiny_cfg(*ENV_SET), here, log=silent, executor="serial").run()
+            Runner(tiny_cfg(*ENV_SET), here, executor="serial").run()
             assert torch.get_num_threads() == 2  # the run pinned its own threads and gave these back
     finally:
         torch.set_num_threads(threads)
@@ -99,13 +99,13 @@ def test_what_still_decides_the_numbers_is_in_the_unit_key() -> None:
     n = executors.numerics(1)
     assert n["threads"] == 1 and n["pools"] and n["torch"] and n["numpy"]
     assert any(p.startswith("openblas") for p in n["pools"])
-    r = Runner(tiny_cfg(), Path("/nonexistent"), log=silent)
+    r = Runner(tiny_cfg(), Path("/nonexistent"))
     r.data_ids = {1.0: "d"}
     from benchmark.experiment import enumerate_units
 
     u = enumerate_units(r.cfg)[0]
     assert r.unit_ident(u)["numerics"] == n
-    r2 = Runner(tiny_cfg("training.n_threads=2"), Path("/nonexistent"), log=silent)
+    r2 = Runner(tiny_cfg("training.n_threads=2"), Path("/nonexistent"))
     r2.data_ids = {1.0: "d"}
     assert r2.unit_ident(u)["numerics"]["threads"] == 2 and r2.unit_path(u) != r.unit_path(u)
 

@@ -41,7 +41,7 @@ def base(robot):
 def result(robot, base) -> ExcitationResult:
     """One small optimisation shared by the tests below: start and end at rest, cond criterion."""
     return optimise_excitation(robot, harmonics=H, n_grid=N_GRID, starts=2, seed=3, criterion="cond", rest=True,
-                               max_iter=40, n_random=8, base=base, progress=None)
+                               max_iter=40, n_random=8, base=base)
 
 
 def random_traj(rng, n=6, h=4, period=7.0):
@@ -134,7 +134,7 @@ def test_optimised_trajectory_within_limits_at_rest_and_better_than_random(robot
 
 def test_logdet_criterion_improves_information(robot, base):
     res = optimise_excitation(robot, harmonics=H, n_grid=N_GRID, starts=1, seed=5, criterion="logdet",
-                              max_iter=25, n_random=5, base=base, progress=None)
+                              max_iter=25, n_random=5, base=base)
     assert limit_check(robot, res.trajectory, 10 * N_GRID)["ok"]
     rng = np.random.default_rng(11)
     rand = []

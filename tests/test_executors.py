@@ -11,11 +11,11 @@ import pytest
 from benchmark import executors
 from benchmark.experiment import Runner, enumerate_units
 from tests.test_env_independence import fingerprint
-from tests.test_run_integrity import silent, tiny_cfg
+from tests.test_run_integrity import tiny_cfg
 
 
 def _serial(out) -> None:
-    Runner(tiny_cfg(), out, log=silent, executor="serial").run()
+    Runner(tiny_cfg(), out, executor="serial").run()
 
 
 @pytest.fixture(scope="module")
@@ -32,9 +32,8 @@ def serial_run(tmp_path_factory):
     return fingerprint(out)
 
 
-def test_local_executor_gives_identical_bytes(serial_run, tmp_path) -> None:
-    logs: list[str] = []
-    Runner(tiny_cfg(), tmp_path, log=logs.append, executor="local", workers=8).run()
+def test_local_executor_gives_identical_bytes(serial_run, tmp_path, logs) -> None:
+    Runner(tiny_cfg(), tmp_path, executor="local", workers=8).run()
     assert fingerprint(tmp_path) == serial_run
     assert any("--workers 8: capped at 3 (the units to compute)" in m for m in logs)
 
@@ -44,19 +43,19 @@ def test_ray_executor_gives_identical_bytes(serial_run, tmp_path) -> None:
         if os.environ.get("CI", "").lower() == "true":
             pytest.fail("CI=true but ray is not installed (make setup installs the [ray] extra)")
         pytest.skip("ray is not installed (optional extra: pip install -e '.[ray]')")
-    Runner(tiny_cfg(), tmp_path, log=silent, executor="ray", workers=2).run()
+    Runner(tiny_cfg(), tmp_path, executor="ray", workers=2).run()
     assert fingerprint(tmp_path) == serial_run
 
 
 def _ctx_and_units():
     cfg = tiny_cfg('predictors={"forecast": ["persistence", "arx_inc"], "forecast_planned": ["persistence"], '
                    '"inverse_dynamics": ["arx"]}')
-    r = Runner(cfg, "/nonexistent", log=silent)
+    r = Runner(cfg, "/nonexistent")
     r._load_dataset()
     return r.context(), enumerate_units(cfg)
 
 
-def test_killed_worker_is_retried_once_then_failed(tmp_path, monkeypatch) -> None:
+def test_killed_worker_is_retried_once_then_failed(tmp_path, monkeypatch, logs) -> None:
     ctx, units = _ctx_and_units()
     real = executors.compute
     flag = tmp_path / "killed_once"
@@ -70,8 +69,7 @@ def test_killed_worker_is_retried_once_then_failed(tmp_path, monkeypatch) -> Non
         return real(c, unit)
 
     monkeypatch.setattr(executors, "compute", flaky)
-    logs: list[str] = []
-    out = dict(executors.run_local(ctx, units, list(range(len(units))), workers=1, log=logs.append))
+    out = dict(executors.run_local(ctx, units, list(range(len(units))), workers=1))
     by = {units[i].predictor: rec for i, rec in out.items()}
     assert by["persistence"]["status"] == "ok" and "pred" in by["persistence"]["_outputs"]  # scored by the driver
     assert by["arx_inc"]["status"] == "failed" and "died twice" in by["arx_inc"]["failure"]

@@ -87,16 +87,16 @@ def test_measured_manifest_says_measured_everywhere(example, tmp_path):
     assert ds.simulated is False and ds.label == "MEASURED data (Panda lab recordings)"
     cfg = cfg_for(folder, 'tasks=["forecast"]', 'predictors.forecast=["persistence"]', "identification.enabled=false",
                   "traces.predictors=[]")
-    Runner(cfg, tmp_path / "out", log=lambda s: None).run()
+    Runner(cfg, tmp_path / "out").run()
     res = json.loads((tmp_path / "out" / "results.json").read_text())
     assert res["run"]["simulated"] is False and res["run"]["label"].startswith("MEASURED data")
     assert all(r["simulated"] is False for r in res["records"])
     assert res["noise_floor"] == {}  # tau_true columns are not a noise floor of measured data
-    clip = ds.clips(log=lambda s: None)["test_s20_l0p0"]
+    clip = ds.clips()["test_s20_l0p0"]
     assert "tau_true" in clip.extra and ds.noise_free_torque(clip) is None
 
 
-def test_manifest_settings_splits_and_noise_free_torque(example):
+def test_manifest_settings_splits_and_noise_free_torque(example, logs):
     ds = datasets.get(str(example))
     assert isinstance(ds, FolderDataset) and ds.simulated
     cfg = cfg_for(example)
@@ -105,8 +105,7 @@ def test_manifest_settings_splits_and_noise_free_torque(example):
     assert ds.rate_hz(cfg) == 50.0 and ds.cutoff_hz(cfg) == 5.0
     assert ds.split_names(cfg) == ["all_loads", "slow_to_fast"] and ds.default_split(cfg) == "all_loads"
     assert ds.split_title("slow_to_fast")[1].startswith("Slow")
-    logs: list[str] = []
-    splits, data_id = ds.load(cfg, 1.0, logs.append)
+    splits, data_id = ds.load(cfg, 1.0)
     a, s = splits["all_loads"], splits["slow_to_fast"]
     assert len(a.train) == 5 and len(a.val) == 1 and len(a.test) == 4 and a.val_mode == "clip"
     assert s.val_mode == "block" and len(s.train) == len(s.val) == 4 and len(s.test) == 2
@@ -118,7 +117,7 @@ def test_manifest_settings_splits_and_noise_free_torque(example):
     assert true is not None and true.shape == a.test[0].tau.shape
     assert np.std(a.test[0].tau - true) > 0  # measured = noise-free + noise
     # the data id moves with the files
-    _, again = ds.load(cfg, 1.0, logs.append)
+    _, again = ds.load(cfg, 1.0)
     assert again == data_id
 
 
@@ -126,7 +125,7 @@ def test_builtin_arm_example_without_example_robot_data(tmp_path):
     folder = generate(tmp_path / "builtin", seed=1, robot_source="builtin")
     ds = FolderDataset(folder)
     assert (folder / "arm7.urdf").is_file() and ds.robot().n == 7 and ds.robot().locked_joints == ()
-    splits, _ = ds.load(cfg_for(folder), 1.0, lambda s: None)
+    splits, _ = ds.load(cfg_for(folder), 1.0)
     assert splits["all_loads"].test[0].tau.shape[1] == 7
 
 
@@ -180,12 +179,12 @@ validation = "block"
 """)
     ds = FolderDataset(folder)
     assert ds.label == "SIMULATED data (Panda from TOML)" and ds.cutoff_hz(cfg_for(folder)) == 4.0
-    splits, _ = ds.load(cfg_for(folder), 1.0, lambda s: None)
+    splits, _ = ds.load(cfg_for(folder), 1.0)
     assert [c.meta.name for c in splits["unloaded"].test] == ["test_s60_l0p0"]
     assert len(splits["unloaded"].train) == 2
 
 
-def test_qdd_columns_are_used_instead_of_differentiating(example, tmp_path):
+def test_qdd_columns_are_used_instead_of_differentiating(example, tmp_path, logs):
     from benchmark.identify_cli import samples_of
 
     folder = copy_with(example, tmp_path / "qdd")
@@ -197,8 +196,7 @@ def test_qdd_columns_are_used_instead_of_differentiating(example, tmp_path):
         df.to_csv(p, index=False)
     ds = FolderDataset(folder)
     assert ds.describe()["qdd_given"] == ["train_s20_l0p0", "ident_a"]  # known before loading (results.json)
-    logs: list[str] = []
-    splits, _ = ds.load(cfg_for(folder), 1.0, logs.append)
+    splits, _ = ds.load(cfg_for(folder), 1.0)
     assert any("qdd columns given in 2 clip(s)" in s for s in logs)
     given = [c for c in splits["all_loads"].train + splits["all_loads"].val if isinstance(c, Prepared)]
     assert len(given) == 1 and np.allclose(given[0].qdd, 0.125 * np.arange(1, 8))
@@ -301,7 +299,7 @@ def test_data_errors_name_the_file(example, tmp_path):
     p.write_text("\n".join(p.read_text().splitlines()[:11]) + "\n")
     with pytest.raises(BadInputError, match=r"test_s20_l0p0.csv: clip 'test_s20_l0p0' of split 'all_loads' has 10 "
                                             "samples"):
-        FolderDataset(folder).load(cfg_for(folder), 1.0, lambda s: None)
+        FolderDataset(folder).load(cfg_for(folder), 1.0)
 
 
 def test_bad_folder_through_the_run_command_is_a_config_error(example, tmp_path, capsys):

@@ -155,7 +155,7 @@ def test_an_interrupted_run_keeps_the_earlier_result(example, tmp_path, monkeypa
 
     monkeypatch.setattr(Runner, "run_units", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        Runner(cfg, out, log=lambda s: None).run()
+        Runner(cfg, out).run()
     assert (out / "results.json").read_bytes() == before["results.json"]
 
 
@@ -176,10 +176,9 @@ def test_resolved_duplicates_and_paths_inside_the_folder_are_accepted(example, t
         FolderDataset(folder)
 
 
-def test_locked_joints_and_notes_are_logged(example):
-    logs: list[str] = []
+def test_locked_joints_and_notes_are_logged(example, logs):
     ds = FolderDataset(example)
-    ds.clips(logs.append)
+    ds.clips()
     locked = [s for s in logs if "locked joint" in s]
     assert any("'panda_finger_joint1' (prismatic, in lock_joints)" in s for s in locked), logs
     assert any("'panda_finger_joint2' (prismatic, mimic, in lock_joints)" in s for s in locked), logs

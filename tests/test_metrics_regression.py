@@ -16,7 +16,7 @@ from benchmark import regression
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("quick")
-    records = regression.run_quick(out, log=lambda *a: None)
+    records = regression.run_quick(out)
     return out, records
 
 
@@ -79,7 +79,7 @@ def test_resume_reuses_finished_units(quick_run):
 
     out, records = quick_run
     cfg = config.load("quick")
-    runner = Runner(cfg, out, resume=True, log=lambda *a: None)
+    runner = Runner(cfg, out, resume=True)
     runner._load_dataset()
     units = enumerate_units(cfg)
     paths = [runner.unit_path(u) for u in units]
@@ -123,7 +123,7 @@ def test_broken_training_fails_the_regression_comparison(quick_run):
 
     out, records = quick_run
     cfg = config.load("quick")
-    runner = Runner(cfg, out, resume=True, log=lambda *a: None)
+    runner = Runner(cfg, out, resume=True)
     runner._load_dataset()
     unit = next(u for u in enumerate_units(cfg) if u.predictor == "cnn_tcn_inc" and u.group == "main")
     d = data_for(runner, unit)

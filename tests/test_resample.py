@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -83,7 +82,7 @@ def example(tmp_path_factory) -> Path:
     return generate(tmp_path_factory.mktemp("resample") / "panda")
 
 
-def test_folder_resample_hz_sets_the_run_rate_and_says_so(example, tmp_path):
+def test_folder_resample_hz_sets_the_run_rate_and_says_so(example, tmp_path, logs):
     from benchmark import config as config_mod
     from benchmark.datasets.folder import FolderDataset, ManifestError
 
@@ -95,14 +94,12 @@ def test_folder_resample_hz_sets_the_run_rate_and_says_so(example, tmp_path):
     ds = FolderDataset(folder)
     cfg = config_mod.load("quick", None, [f"dataset={json.dumps(str(folder))}"])
     assert ds.rate_hz(cfg) == 20.0 and ds.describe()["recorded_rate_hz"] == 50.0
-    logs: list[str] = []
-    splits, _ = ds.load(cfg, 1.0, logs.append)
+    splits, _ = ds.load(cfg, 1.0)
     clip = splits["all_loads"].test[0]
     assert np.median(np.diff(clip.t)) == pytest.approx(1 / 20.0)
     assert any("resampled from 50 Hz to 20 Hz" in s for s in logs)
 
-    run = SimpleNamespace(robot=ds.robot(), cfg=cfg, log=lambda s: None)
-    assert "recorded at 50 Hz, resampled to 20 Hz" in ds.summary(run)
+    assert "recorded at 50 Hz, resampled to 20 Hz" in ds.summary(cfg)
     m["resample_hz"] = 50.0
     (folder / "dataset.json").write_text(json.dumps(m))
     with pytest.raises(ManifestError, match=r"key 'resample_hz' = 50 Hz: must be below 'rate_hz' = 50 Hz"):

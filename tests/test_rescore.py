@@ -42,7 +42,7 @@ def finished(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setattr(reports.build, "build", lambda o: o / "benchmark.pdf")
     try:
-        r = Runner(cfg(), out, log=lambda *a: None)
+        r = Runner(cfg(), out)
         r.run()
     finally:
         mp.undo()
@@ -63,9 +63,8 @@ def _no_fit(monkeypatch):
     monkeypatch.setattr(executors, "compute", refuse)
 
 
-def _rerun(out, *more: str) -> tuple[Runner, list[str], dict]:
-    logs: list[str] = []
-    r = Runner(cfg(*more), out, log=logs.append)
+def _rerun(out, *more: str, logs=None) -> tuple[Runner, object, dict]:
+    r = Runner(cfg(*more), out)
     r.run()
     return r, logs, json.loads((out / "results.json").read_text())
 
@@ -109,12 +108,12 @@ def test_a_new_metric_rescores_without_refitting(finished, tmp_path, monkeypatch
         assert new[old.columns].equals(old)  # every earlier column unchanged
 
 
-def test_a_detector_change_rescores_without_refitting(finished, tmp_path, monkeypatch) -> None:
+def test_a_detector_change_rescores_without_refitting(finished, tmp_path, monkeypatch, logs) -> None:
     out = _copy(finished, tmp_path)
     ref = json.loads((out / "results.json").read_text())
     _no_fit(monkeypatch)
     # a scoring setting: residuals are read back and rescored, nothing is predicted again
-    r, logs, res = _rerun(out, "detection.false_alarms_per_h=5.0")
+    r, logs, res = _rerun(out, "detection.false_alarms_per_h=5.0", logs=logs)
     assert r.n_cached == len(res["records"])
     assert not any("from its stored predictor" in m for m in logs)
     det = [x["detection"] for x in res["records"] if "detection" in x]
@@ -122,14 +121,15 @@ def test_a_detector_change_rescores_without_refitting(finished, tmp_path, monkey
     assert det and all(d["status"] == "ok" for d in det)
     assert [d["thresholds"] for d in det] != [d["thresholds"] for d in old]
     # other contacts: the stored predictors predict the new injected clips; still no refit
-    r, logs, res = _rerun(out, "detection.contacts.levels=[0.2, 0.5]")
+    logs.clear()
+    r, logs, res = _rerun(out, "detection.contacts.levels=[0.2, 0.5]", logs=logs)
     assert r.n_cached == len(res["records"])
     again = [m for m in logs if "from its stored predictor" in m]
     assert len(again) == len([x for x in res["records"] if "detection" in x]) > 0
     assert all(x["detection"]["status"] == "ok" for x in res["records"] if "detection" in x)
 
 
-def test_tampered_or_missing_predictions_are_recomputed(finished, tmp_path) -> None:
+def test_tampered_or_missing_predictions_are_recomputed(finished, tmp_path, logs) -> None:
     out = _copy(finished, tmp_path)
     ref = json.loads((out / "results.json").read_text())
     recs = ref["records"]
@@ -142,7 +142,7 @@ def test_tampered_or_missing_predictions_are_recomputed(finished, tmp_path) -> N
     np.save(path, pred)
     pers = next(x for x in recs if x["predictor"] == "persistence" and x["task"] == "forecast")
     (artifacts.blob_dir(out) / f"{pers['artifacts']['model']}.model").unlink()
-    r, logs, res = _rerun(out)
+    r, logs, res = _rerun(out, logs=logs)
     assert r.n_cached == len(recs) - 2  # those two units refit, the others read back
     bad = [m for m in logs if "discarding" in m]
     assert len(bad) == 2 and any(arx["artifacts"]["pred"] in m and "hash" in m for m in bad)

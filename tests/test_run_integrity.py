@@ -77,20 +77,19 @@ def test_cli_exit_2_on_config_errors(tmp_path, capsys) -> None:
     assert cli_main(["--profile", "quick", "--set", "training.max_epochs=0"]) == 2
 
 
-def test_checked_records_refuse_truncated_foreign_and_edited(tmp_path) -> None:
+def test_checked_records_refuse_truncated_foreign_and_edited(tmp_path, logs) -> None:
     key = {"unit": 1}
     p = tmp_path / "u.json"
     cache_mod.save_checked(p, key, {"metrics": {"sum": 1.5}})
-    assert cache_mod.load_checked(p, key, silent) == {"metrics": {"sum": 1.5}}
-    logs: list[str] = []
-    assert cache_mod.load_checked(p, {"unit": 2}, logs.append) is None and "another unit" in logs[-1]
+    assert cache_mod.load_checked(p, key) == {"metrics": {"sum": 1.5}}
+    assert cache_mod.load_checked(p, {"unit": 2}) is None and "another unit" in logs[-1]
     assert not p.exists()  # discarded
     cache_mod.save_checked(p, key, {"metrics": {"sum": 1.5}})
     p.write_text(p.read_text().replace("1.5", "0.5"))
-    assert cache_mod.load_checked(p, key, logs.append) is None and "checksum" in logs[-1]
+    assert cache_mod.load_checked(p, key) is None and "checksum" in logs[-1]
     for text in ("{}", "", p.read_text()[:20] if p.exists() else '{"format": "x"'):
         p.write_text(text)
-        assert cache_mod.load_checked(p, key, logs.append) is None and str(p) in logs[-1]
+        assert cache_mod.load_checked(p, key) is None and str(p) in logs[-1]
 
 
 def test_code_version_follows_the_source(tmp_path, monkeypatch) -> None:
@@ -107,15 +106,14 @@ def test_code_version_follows_the_source(tmp_path, monkeypatch) -> None:
 
 def test_unit_key_holds_the_longest_window_and_cutoff() -> None:
     cfg = tiny_cfg()
-    r = Runner(cfg, Path("/nonexistent"), log=silent)
+    r = Runner(cfg, Path("/nonexistent"))
     r.data_ids = {1.0: "d"}
     u = enumerate_units(cfg)[0]
     k1 = r.unit_path(u)
-    r2 = Runner(tiny_cfg("window_sweep.enabled=true", "window_sweep.windows=[8, 20]"), Path("/nonexistent"),
-                log=silent)
+    r2 = Runner(tiny_cfg("window_sweep.enabled=true", "window_sweep.windows=[8, 20]"), Path("/nonexistent"))
     r2.data_ids = {1.0: "d"}
     assert r2.unit_path(u) != k1  # another longest window: other test samples, another record
-    r3 = Runner(tiny_cfg("preprocess.cutoff_hz=3.0"), Path("/nonexistent"), log=silent)
+    r3 = Runner(tiny_cfg("preprocess.cutoff_hz=3.0"), Path("/nonexistent"))
     r3.data_ids = {1.0: "d"}
     assert r3.unit_path(u) != k1
 
@@ -127,7 +125,7 @@ def test_second_run_into_a_locked_folder_is_refused(tmp_path, capsys) -> None:
         assert str(tmp_path) in str(err.value) and f"pid {os.getpid()}" in str(err.value)  # folder and owner
         assert cli_main(["--profile", "quick", "--out", str(tmp_path)] + sum((["--set", s] for s in TINY), [])) == 3
     assert "in use" in capsys.readouterr().err
-    with cache_mod.RunLock(tmp_path, log=silent):  # released: free again
+    with cache_mod.RunLock(tmp_path):  # released: free again
         pass
 
 
@@ -139,7 +137,7 @@ def test_lock_of_a_dead_run_is_no_obstacle(tmp_path) -> None:
                           env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=60)
     assert proc.returncode == -signal.SIGKILL and "held" in proc.stdout
     assert (tmp_path / ".run.owner").exists()  # its owner note is left behind, and harmless
-    with cache_mod.RunLock(tmp_path, log=silent) as lock:
+    with cache_mod.RunLock(tmp_path) as lock:
         assert lock.held and json.loads((tmp_path / ".run.owner").read_text())["pid"] == os.getpid()
 
 
@@ -148,9 +146,9 @@ def _tables(out: Path) -> dict[str, str]:
 
 
 @pytest.mark.slow
-def test_kill_9_resume_and_corrupt_records_give_identical_tables(tmp_path) -> None:
+def test_kill_9_resume_and_corrupt_records_give_identical_tables(tmp_path, logs) -> None:
     ref = tmp_path / "ref"
-    Runner(tiny_cfg(), ref, log=silent).run()
+    Runner(tiny_cfg(), ref).run()
     expected = _tables(ref)
     assert expected and all("SIMULATED" not in v or True for v in expected.values())
     out = tmp_path / "killed"
@@ -170,8 +168,7 @@ def test_kill_9_resume_and_corrupt_records_give_identical_tables(tmp_path) -> No
     assert not list((out / "units").glob("*.tmp"))  # nothing half written
     # a stale lock of the killed run is taken over; a corrupted record is recomputed
     done[0].write_text("{}")
-    logs: list[str] = []
-    r = Runner(tiny_cfg(), out, log=logs.append)
+    r = Runner(tiny_cfg(), out)
     r.run()
     assert r.n_cached == 1 and any("discarding" in m and done[0].name in m for m in logs)
     assert _tables(out) == expected
@@ -182,7 +179,7 @@ def test_identification_runs_without_the_excitation_stage(tmp_path) -> None:
     out = tmp_path / "o"
     Runner(tiny_cfg("identification.enabled=true",
                     'predictors={"forecast": ["persistence"], "forecast_planned": ["persistence"], '
-                    '"inverse_dynamics": ["arx"]}'), out, log=silent).run()
+                    '"inverse_dynamics": ["arx"]}'), out).run()
     models = json.loads((out / "identification.json").read_text())["models"]
     lmi = [m for m in models.values() if m.get("method") == "lmi"]
     assert lmi and all(min(m["masses_kg"]) > 0 for m in lmi)

@@ -19,7 +19,6 @@ import pytest
 from benchmark import cache as cache_mod
 from benchmark import config, executors
 from benchmark.experiment import Runner, enumerate_units
-from tests.test_run_integrity import silent
 
 REPO = Path(__file__).resolve().parents[1]
 #: persistence units finish in a second; the network units would train for minutes
@@ -96,14 +95,14 @@ def _check_kept(out: Path, log: Path, resume: bool = False) -> None:
     for f in files:
         blob = json.loads(f.read_text())
         assert blob["format"] == cache_mod.FORMAT and blob["checksum"] == cache_mod.checksum(blob["record"])
-    with cache_mod.RunLock(out, log=silent):  # free: the OS lock went with the run
+    with cache_mod.RunLock(out):  # free: the OS lock went with the run
         pass
     if resume:
         cfg = config.load("quick", overrides=LONG)
-        r = Runner(cfg, out, log=silent)
+        r = Runner(cfg, out)
         r._load_dataset()
         found = [u for u in enumerate_units(cfg)
-                 if cache_mod.load_checked(r.unit_path(u), r.unit_ident(u), silent) is not None]
+                 if cache_mod.load_checked(r.unit_path(u), r.unit_ident(u)) is not None]
         assert len(found) == len(files)
 
 

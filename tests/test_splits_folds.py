@@ -169,7 +169,7 @@ def ur10e_splits(ur10e_dir, monkeypatch):
     def build(*overrides):
         cfg = config.load("paper", overrides=["dataset=ur10e", *overrides])
         ds = plugin.UR10eDataset()
-        splits, _ = ds.load(cfg, 1.0, log=lambda *a: None)
+        splits, _ = ds.load(cfg, 1.0)
         return ds, cfg, splits
 
     return build
@@ -252,7 +252,7 @@ def test_folder_manifest_folds(tmp_path):
     names = ds.split_names(cfg)
     assert names == ["iid~fold1", "iid~fold2", "iid~fold3", "slow"]
     assert ds.split_title("iid~fold2")[1] == "Leave-clips-out, fold 2 of 3"
-    splits = ds.build_splits(cfg, log=lambda *a: None)
+    splits = ds.build_splits(cfg)
     tested = []
     for i in (1, 2, 3):
         sp = splits[f"iid~fold{i}"]

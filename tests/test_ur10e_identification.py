@@ -10,14 +10,13 @@ from benchmark.ur10e_identification import STATED_PAYLOAD_KG, identification_fil
 from identification.parameters import N_INERTIAL
 
 
-def test_ur10e_lmi_beats_the_vendor_model_on_validation(ur10e_dir, tmp_path):
+def test_ur10e_lmi_beats_the_vendor_model_on_validation(ur10e_dir, tmp_path, logs):
     files = identification_files(ur10e_dir)
     assert len(files) >= 10
     assert not any(re.search(r"(?<!un)load", f.name, flags=re.IGNORECASE) for f in files)  # loaded runs left out
     # a subset keeps the test quick: the three longest unloaded excitation runs
     subset = [f for f in files if "50sec" in f.name or "40sec" in f.name]
-    logs: list[str] = []
-    res = run(ur10e_dir, gains="controller", files=subset, log=logs.append, payload_crosscheck=False,
+    res = run(ur10e_dir, gains="controller", files=subset, payload_crosscheck=False,
               variants=(("OLS", "ols", "viscous_coulomb"), ("LMI + viscous/Coulomb", "lmi", "viscous_coulomb")))
     lmi, vendor, ols = (res["models"][k] for k in ("LMI + viscous/Coulomb", "vendor tau_des", "OLS"))
     # identified friction-aware model: far better than the vendor's friction-free model on every joint

@@ -459,6 +459,9 @@ def _count(clips: Sequence[Clip], name: str, role: str) -> int:
 
 def cli_main(argv: list[str] | None = None) -> int:
     """``python -m benchmark twin [--seed S] [--noise-scale X] [--refresh] [--small]``: generate/reuse, summarise."""
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     ap = argparse.ArgumentParser(prog="python -m benchmark twin", description=cli_main.__doc__)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--noise-scale", type=float, default=1.0, help="current-noise factor (sweeps: 1, 3, 6)")

@@ -212,6 +212,9 @@ def summary(clips: Sequence[Clip], reports: Sequence[RepairReport]) -> str:
 
 def cli_main(argv: list[str] | None = None) -> int:
     """``python -m benchmark ur10e [--root DIR] [--strict]``: load the set and print its summary and defects."""
+    from benchmark.logs import configure_logging
+
+    configure_logging()
     ap = argparse.ArgumentParser(prog="python -m benchmark ur10e", description=cli_main.__doc__)
     ap.add_argument("--root", default=None, help="dataset folder (default $TORQUEBENCH_UR10E or ../shared/data/ur10e)")
     ap.add_argument("--strict", action="store_true", help="fail on the first corrupted file instead of repairing")

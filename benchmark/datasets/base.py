@@ -8,14 +8,14 @@ A dataset plugin (one module in :mod:`benchmark.datasets`, one line in its ``REG
 * ``robot(cfg)``: the *nominal* model the classical predictors start from (never a simulator's truth);
 * ``variants(cfg)`` and ``base_variant(cfg)``: the noise scales the run needs and the one of the main tables (only a
   simulator has more than one; recorded data is 1.0, "as recorded");
-* ``load(cfg, scale, log)``: the splits (``{name: Split}``, raw clips, train/validation/test) and an id of the data
+* ``load(cfg, scale)``: the splits (``{name: Split}``, raw clips, train/validation/test) and an id of the data
   (a hash of everything that decides the clips);
 * ``split_names(cfg)``, ``split_title(name)``, ``default_split(cfg)``: names and captions of the splits;
 * ``rate_hz(cfg)``: sample rate [Hz]; ``cutoff_hz(cfg)``: the acceleration filter's cut-off for this dataset;
-* ``identification_runs(cfg, splits, excitation, log)``: the :class:`IdentificationRuns` of the identification stage
+* ``identification_runs(cfg, splits, excitation)``: the :class:`IdentificationRuns` of the identification stage
   (:mod:`benchmark.stages.identification`, one stage for every dataset): the runs to identify on, the named
   validation sets, payload pairs, and the lines that describe them;
-* ``contact_recordings(cfg, rate_hz, log)``: real contact recordings for the detection stage, where it has them;
+* ``contact_recordings(cfg, rate_hz)``: real contact recordings for the detection stage, where it has them;
 * ``summary(cfg)``: an optional plain-text summary of the loaded data for the report;
 * ``noise_free_torque(clip)``: the noise-free torque of a clip where the dataset knows it (a simulator), else None.
 
@@ -24,10 +24,13 @@ Nothing outside :mod:`benchmark.datasets` branches on a dataset's name or reads 
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -95,7 +98,7 @@ class Dataset:
     def robot(self, cfg: dict):  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:  # pragma: no cover - abstract
+    def load(self, cfg: dict, scale: float) -> tuple[dict, str]:  # pragma: no cover - abstract
         raise NotImplementedError
 
     def split_names(self, cfg: dict) -> list[str]:  # pragma: no cover - abstract
@@ -104,8 +107,8 @@ class Dataset:
     def rate_hz(self, cfg: dict) -> float:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def identification_runs(self, cfg: dict, splits: dict, excitation=None,
-                            log=print) -> IdentificationRuns:  # pragma: no cover - abstract
+    def identification_runs(self, cfg: dict, splits: dict,
+                            excitation=None) -> IdentificationRuns:  # pragma: no cover - abstract
         """The identification stage's input; ``splits``: the loaded splits of the base variant, ``excitation``:
         the run's optimised excitation (:class:`identification.excitation.ExcitationResult`) or None."""
         raise NotImplementedError
@@ -129,7 +132,7 @@ class Dataset:
         """A plain-text summary of the loaded data (called after :meth:`load`), or None."""
         return None
 
-    def contact_recordings(self, cfg: dict, rate_hz: float, log=print) -> ContactRecordings | None:
+    def contact_recordings(self, cfg: dict, rate_hz: float) -> ContactRecordings | None:
         """Real contact recordings (pushes on the arm) at ``rate_hz`` for the detection stage, or None."""
         return None
 

@@ -7,7 +7,7 @@ URDF, one file per clip in the generic schema (:mod:`benchmark.data.generic`: CS
 ``tomllib``). The manifest format, with an example, is in ``docs/datasets.md``; :func:`parse_manifest` checks it and
 every error names the manifest file and the key.
 
-* **Robot**: :func:`identification.robot.from_urdf` on ``robot.urdf`` with the manifest's ``drive_gains`` [Nm/A],
+* **Robot**: :func:`identification.urdf.from_urdf` on ``robot.urdf`` with the manifest's ``drive_gains`` [Nm/A],
   ``lock_joints``, ``base_link`` / ``tip_link`` and ``remove_bodies``; it is the classical predictors' prior.
 * **Clips**: each has a role -- ``train`` and ``test`` (the predictors' splits), ``identification`` and
   ``validation`` (the identification stage) -- and optional speed [% of the joint velocity limits] and load [kg]
@@ -36,6 +36,7 @@ every error names the manifest file and the key.
 from __future__ import annotations
 
 import hashlib
+import logging
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -68,6 +69,8 @@ from benchmark.datasets.manifest import (  # noqa: F401 (the manifest's schema a
     select,
 )
 from benchmark.errors import ConfigError
+
+logger = logging.getLogger(__name__)
 
 #: how resampled clips were made, for the log, the summary and the identification text
 RESAMPLE_TEXT = "causal elliptic anti-alias filter, benchmark.data.preprocess.resample"
@@ -130,7 +133,7 @@ class FolderDataset(Dataset):
     def robot(self, cfg: dict | None = None):
         """The URDF's model with the manifest's gains, locked joints, sub-chain and removed bodies (cached)."""
         if self._robot is None:
-            from identification.robot import from_urdf
+            from identification.urdf import from_urdf
 
             m = self.manifest
             try:
@@ -210,7 +213,7 @@ class FolderDataset(Dataset):
         return extra.get("tau_true") if extra is not None else getattr(clip, "tau_true", None)
 
     # --- loading -------------------------------------------------------------------------------------------------
-    def clips(self, log=print) -> dict:
+    def clips(self) -> dict:
         """Every clip of the manifest (name -> :class:`benchmark.data.schema.Clip`), loaded once and checked: the
         generic schema, the sample rate, drive gains where a file holds current only; resampled to ``resample_hz``
         where the manifest gives it (:func:`benchmark.data.preprocess.resample_clip`)."""
@@ -223,13 +226,13 @@ class FolderDataset(Dataset):
         m = self.manifest
         robot = self.robot()
         for note in robot.notes:  # locked joints, unspecified limits, links without <inertial>
-            log(f"{m.urdf.name}: {note}")
+            logger.info(f"{m.urdf.name}: {note}")
         out = {}
         for spec in m.clips:
             path = m.root / spec.file
             meta = ClipMeta(robot=robot.name, name=spec.name, payload_kg=spec.load_kg, speed_pct=spec.speed_pct,
                             role=spec.role, source=str(path))
-            clip = load_clip(path, robot, repair=m.repair, log=log, meta=meta,
+            clip = load_clip(path, robot, repair=m.repair, meta=meta,
                              gains_from=None if m.drive_gains else f"{m.file} key 'robot.drive_gains'")
             if len(clip) > 2:
                 dt = float(np.median(np.diff(clip.t)))
@@ -245,11 +248,12 @@ class FolderDataset(Dataset):
                 self._qdd_given.append(spec.name)
             out[spec.name] = clip
         if self._qdd_given:
-            log(f"{m.name}: qdd columns given in {len(self._qdd_given)} clip(s) ({', '.join(self._qdd_given)}): "
-                "they are the acceleration there, used instead of differentiating the velocity (every task, no "
-                "filter)")
+            logger.info(f"{m.name}: qdd columns given in {len(self._qdd_given)} clip(s) "
+                        f"({', '.join(self._qdd_given)}): they are the acceleration there, used instead of "
+                        "differentiating the velocity (every task, no filter)")
         if m.resample_hz is not None:
-            log(f"{m.name}: every clip resampled from {m.rate_hz:g} Hz to {m.resample_hz:g} Hz ({RESAMPLE_TEXT})")
+            logger.info(f"{m.name}: every clip resampled from {m.rate_hz:g} Hz to {m.resample_hz:g} Hz "
+                        f"({RESAMPLE_TEXT})")
         self._clips = out
         return out
 
@@ -304,14 +308,14 @@ class FolderDataset(Dataset):
                         filter="given (qdd columns)", cutoff_hz=float("nan"), name=clip.meta.name,
                         tau_true=clip.extra.get("tau_true"))
 
-    def build_splits(self, cfg: dict, log=print) -> dict:
+    def build_splits(self, cfg: dict) -> dict:
         """``{name: Split}`` of raw clips (clips with qdd columns already prepared), 80/20 train/validation."""
         from benchmark.data.schema import BadInputError
         from benchmark.data.splits import Split, parse_fold, train_validation
         from benchmark.stages.windows import max_window
 
         m = self.manifest
-        clips = self.clips(log)
+        clips = self.clips()
         need = max_window(cfg) + 2
         out = {}
         for name in self.split_names(cfg):
@@ -337,7 +341,7 @@ class FolderDataset(Dataset):
                               picked_train=list(train_names), regime=sp.regime, fold=fold, n_folds=sp.folds)
         return out
 
-    def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:
+    def load(self, cfg: dict, scale: float) -> tuple[dict, str]:
         """Every file checked (the run calls this before it takes its lock): no two clips with the same content,
         every clip in the schema, every split and the identification stage's clips usable."""
         m = self.manifest
@@ -349,10 +353,11 @@ class FolderDataset(Dataset):
                 raise ManifestError(f"{m.file}: key 'clips[{k}].file' = {c.file!r} has the same content as "
                                     f"clips[{j}].file = {m.clips[j].file!r} (sha256 {files[c.name]}): one recording in "
                                     "two clips could put it on both sides of a split; keep one (see docs/datasets.md)")
-        splits = self.build_splits(cfg, log)
+        splits = self.build_splits(cfg)
         if cfg["identification"]["enabled"]:
-            self._check_identification(cfg, self.clips(log))
-        log(f"{m.name} ({self.label}): {len(m.clips)} clips; " + "; ".join(v.describe() for v in splits.values()))
+            self._check_identification(cfg, self.clips())
+        logger.info(f"{m.name} ({self.label}): {len(m.clips)} clips; "
+                    + "; ".join(v.describe() for v in splits.values()))
         key = {"manifest": read_manifest(m.file), "files": files, "urdf": _file_digest(m.urdf),
                "val_by": {n: s.val_mode for n, s in splits.items()}}
         return splits, config_hash(key)
@@ -389,12 +394,12 @@ class FolderDataset(Dataset):
         return "\n".join(lines)
 
     # --- identification ------------------------------------------------------------------------------------------
-    def identification_runs(self, cfg: dict, splits: dict, excitation=None, log=print) -> IdentificationRuns:
+    def identification_runs(self, cfg: dict, splits: dict, excitation=None) -> IdentificationRuns:
         """The identification clips, validated on the validation clips (the roles; else the default split's
         training and test clips, and the text says so)."""
         m = self.manifest
         cut = self.cutoff_hz(cfg)
-        ident, valid, notes = self._identification_clips(cfg, self.clips(log))
+        ident, valid, notes = self._identification_clips(cfg, self.clips())
         if m.resample_hz is not None:
             notes.append(f"every clip resampled from {m.rate_hz:g} Hz to {m.resample_hz:g} Hz ({RESAMPLE_TEXT})")
         header = (f"{self.label}. Identification on the identification clips, validation on the validation clips "

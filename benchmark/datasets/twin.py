@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import fields
 
 import numpy as np
@@ -9,6 +10,8 @@ import numpy as np
 from benchmark.data.store import config_hash
 from benchmark.datasets.base import Dataset, IdentificationRuns, PayloadPair
 from benchmark.errors import ConfigError
+
+logger = logging.getLogger(__name__)
 
 
 class TwinDataset(Dataset):
@@ -91,7 +94,7 @@ class TwinDataset(Dataset):
     def rate_hz(self, cfg: dict) -> float:
         return float(self.twin_config(cfg).rate_hz)
 
-    def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:
+    def load(self, cfg: dict, scale: float) -> tuple[dict, str]:
         from benchmark.data.splits import paper_splits
         from benchmark.data.twin import load_twin
 
@@ -100,7 +103,7 @@ class TwinDataset(Dataset):
         so = cfg["split_options"]
         sp = paper_splits(clips, n_train=so["n_train"], n_test=so["n_test"], by=so["val_by"])
         splits = {k: v for k, v in sp.items() if k in cfg["splits"]}
-        log(f"twin x{scale:g} noise: {len(clips)} clips (SIMULATED); "
+        logger.info(f"twin x{scale:g} noise: {len(clips)} clips (SIMULATED); "
             + "; ".join(v.describe() for v in splits.values()))
         if scale == self.base_variant(cfg):
             self._clips, self._tc = clips, tc
@@ -118,7 +121,7 @@ class TwinDataset(Dataset):
         return twin_summary(self._clips, self._tc)
 
     # --- identification on the twin's own excitation runs ----------------------------------------------------------
-    def identification_runs(self, cfg: dict, splits: dict, excitation=None, log=print) -> IdentificationRuns:
+    def identification_runs(self, cfg: dict, splits: dict, excitation=None) -> IdentificationRuns:
         """The excitation run simulated (``identification.periods`` periods of the optimised Fourier trajectory, a
         random feasible one without the excitation stage) with no payload, and a loaded copy for the payload;
         validation on each split's test clips (payload unknown to the model)."""

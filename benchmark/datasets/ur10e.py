@@ -19,6 +19,7 @@ default: whole held-out training runs (leave-run-out, every 5th run); ``"block"`
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 from pathlib import Path
 
@@ -27,6 +28,8 @@ import numpy as np
 from benchmark.data.store import config_hash
 from benchmark.datasets.base import ContactRecordings, Dataset, IdentificationRuns, PayloadPair
 from benchmark.errors import ConfigError
+
+logger = logging.getLogger(__name__)
 
 #: the regime splits (``ur10e.splits``) -> their title
 SPLITS = {
@@ -114,7 +117,7 @@ class UR10eDataset(Dataset):
     def rate_hz(self, cfg: dict) -> float:
         return 100.0 / int(cfg["ur10e"]["decimate"])
 
-    def load(self, cfg: dict, scale: float, log=print) -> tuple[dict, str]:
+    def load(self, cfg: dict, scale: float) -> tuple[dict, str]:
         from benchmark.data.splits import Split, train_validation
         from benchmark.data.ur10e import payload_of
         from benchmark.ur10e_identification import VALIDATION_FILE, identification_files
@@ -125,7 +128,7 @@ class UR10eDataset(Dataset):
         step = int(cfg["ur10e"]["decimate"])
 
         def one(p: Path, role: str):
-            return self._clip(cfg, p, log, step=step, role=role)
+            return self._clip(cfg, p, step=step, role=role)
 
         from benchmark.data.splits import fold_splits
 
@@ -156,17 +159,17 @@ class UR10eDataset(Dataset):
                 picked_train=[c.meta.name for c in unloaded], regime=PARTS[parts[0]][0],
                 part_regimes={p: PARTS[p][0] for p in parts})
         for sp in splits.values():
-            log(sp.describe())
+            logger.info(sp.describe())
         return splits, config_hash({"ur10e": cfg["ur10e"], "root": str(root.resolve()), "val_by": by})
 
-    def _clip(self, cfg: dict, path: Path, log=print, step: int = 1, role: str = ""):
+    def _clip(self, cfg: dict, path: Path, step: int = 1, role: str = ""):
         """One recording, repaired (every dropped row reported through ``log``), torque = gain x current, every
         ``step``-th sample."""
         from benchmark.data.ur10e import load_ur10e_csv_report
 
         clip, report = load_ur10e_csv_report(path, repair=True, gains=self.gains(cfg))
         if report.dropped_rows:
-            log(str(report))
+            logger.warning(str(report))
         if step == 1 and not role:
             return clip
         sl = slice(0, None, step)
@@ -174,7 +177,7 @@ class UR10eDataset(Dataset):
                        tau=clip.tau[sl], extra={k: v[sl] for k, v in clip.extra.items()},
                        meta=replace(clip.meta, role=role) if role else clip.meta)
 
-    def identification_runs(self, cfg: dict, splits: dict, excitation=None, log=print) -> IdentificationRuns:
+    def identification_runs(self, cfg: dict, splits: dict, excitation=None) -> IdentificationRuns:
         """Every unloaded excitation run at the full 100 Hz; validation on the point-to-point run (never fitted);
         reflected rotor inertia; the vendor's ``tau_des`` as a reference row; the payload from the 14-harmonic
         unloaded/loaded pair (the 15-harmonic pair as a cross-check)."""
@@ -193,18 +196,18 @@ class UR10eDataset(Dataset):
         cut = self.cutoff_hz(cfg)
         gains = cfg["ur10e"]["gains"]
         pairs = tuple(PayloadPair(f"{Path(b).stem} vs {Path(a).stem} (gains {gains})" + (", cross-check" if k else ""),
-                                  self._clip(cfg, root / a, log), self._clip(cfg, root / b, log), STATED_PAYLOAD_KG)
+                                  self._clip(cfg, root / a), self._clip(cfg, root / b), STATED_PAYLOAD_KG)
                       for k, (a, b) in enumerate((PAYLOAD_PAIR, PAYLOAD_PAIR_CHECK)))
         header = (f"{self.label}. Identification on the {len(files)} unloaded excitation runs (100 Hz, torque = "
                   f"{gains} gains x current, zero-phase {cut:g} Hz acceleration, reflected rotor inertia); "
                   f"validation on {Path(VALIDATION_FILE).name}, never used for fitting; the prior row is the URDF's "
                   "own model; 'vendor tau_des' is the controller's own model (rigid body + rotor, no friction).")
         return IdentificationRuns(
-            title="UR10e identification (MEASURED)", train=[self._clip(cfg, f, log) for f in files],
-            validation={"point-to-point": [self._clip(cfg, root / VALIDATION_FILE, log)]}, header=header,
+            title="UR10e identification (MEASURED)", train=[self._clip(cfg, f) for f in files],
+            validation={"point-to-point": [self._clip(cfg, root / VALIDATION_FILE)]}, header=header,
             cutoff_hz=cut, rotor_inertia=True, reference_labels={"tau_des": "vendor tau_des"}, payload=pairs)
 
-    def contact_recordings(self, cfg: dict, rate_hz: float, log=print) -> ContactRecordings | None:
+    def contact_recordings(self, cfg: dict, rate_hz: float) -> ContactRecordings | None:
         """The push recordings of ``collision/`` at ``rate_hz`` (every k-th sample) with their labels
         (:func:`benchmark.detection.labels.push_labels`, the run's gain set); None where the folder has none."""
         from benchmark.detection.labels import collision_files, push_labels
@@ -216,8 +219,8 @@ class UR10eDataset(Dataset):
         labels = push_labels(root, cfg["ur10e"]["gains"])
         clips = []
         for f in files:
-            clip = self._clip(cfg, f, lambda *a: None)
+            clip = self._clip(cfg, f)
             native = 1.0 / float(np.median(np.diff(clip.t)))
-            clips.append(self._clip(cfg, f, lambda *a: None, step=max(1, int(round(native / rate_hz))),
+            clips.append(self._clip(cfg, f, step=max(1, int(round(native / rate_hz))),
                                     role="test"))
         return ContactRecordings(clips=clips, files=[f.name for f in files], labels=labels, label=self.label)

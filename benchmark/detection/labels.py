@@ -35,11 +35,14 @@ Uncertainty
 from __future__ import annotations
 
 import itertools
+import logging
 from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+
+logger = logging.getLogger(__name__)
 
 COLLISION_DIR = "collision"
 
@@ -181,7 +184,7 @@ def identified_model(root: str, gains: str = "drvGains"):
 
     g = GAIN_SETS[gains]
     robot = from_urdf(Path(root) / "ur10e.urdf", drive_gain=g, name="ur10e")
-    s = load_samples(identification_files(Path(root)), g, "zero_phase", log=lambda *a: None)
+    s = load_samples(identification_files(Path(root)), g, "zero_phase")
     return identify(robot, s.q, s.qd, s.qdd, s.tau, method="lmi", friction="viscous_coulomb", rotor_inertia=True)
 
 

@@ -6,32 +6,26 @@ values (the excitation design goes to the identification stage as an argument, t
 
 The context holds the configuration, the dataset plugin, the loaded splits (``{noise scale: {split: Split}}``) and
 their ids, where the run writes, how it logs, and whether it may resume. It is also what a unit takes to another
-process (:mod:`benchmark.executors`): the log callable, the robot model and the in-memory window cache stay behind
+process (:mod:`benchmark.executors`): the robot model and the in-memory window cache stay behind
 when it is pickled (the robot is rebuilt from the plugin where it is used).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 
-def _print(msg: str) -> None:
-    print(msg)
-
-
 @dataclass
 class RunContext:
-    """The configuration, the dataset and its loaded splits, and the run's output folder, log and resume flag."""
+    """The configuration, the dataset and its loaded splits, and the run's output folder and resume flag."""
 
     cfg: dict
     dataset: Any  # benchmark.datasets.base.Dataset
     splits: dict  # {noise scale: {split name: benchmark.data.splits.Split}}
     data_ids: dict  # {noise scale: id of the data (a hash of everything that decides the clips)}
     out: Path | None = None
-    log: Callable[[str], object] = _print
     resume: bool = True
     #: the numeric libraries and thread counts units run with (:func:`benchmark.executors.numerics`), part of the key
     numerics: dict = field(default_factory=dict)
@@ -84,4 +78,4 @@ class RunContext:
         return Path(self.out) / "units" / f"{config_hash(self.unit_ident(unit))}.json"
 
     def __getstate__(self) -> dict:
-        return {**self.__dict__, "log": _print, "_robot": None, "_windows": None, "memo": {}}
+        return {**self.__dict__, "_robot": None, "_windows": None, "memo": {}}

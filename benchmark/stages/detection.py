@@ -43,6 +43,7 @@ and thresholded on the UR10e excitation runs, MEASURED data, labelled so).
 
 from __future__ import annotations
 
+import logging
 import math
 import traceback
 
@@ -66,6 +67,8 @@ from benchmark.stages.detection_data import (  # noqa: F401 (re-exported)
 )
 from benchmark.stages.detection_tables import _write, matched_point, push_row, table_row  # noqa: F401
 from benchmark.stages.windows import max_window, trimmed_windows
+
+logger = logging.getLogger(__name__)
 
 
 def score_pushes(r: np.ndarray, pd: PushData, th, merge: int, pre_s: float, post_s: float) -> dict:
@@ -311,13 +314,13 @@ def ur10e_observer_detection(ctx) -> dict | None:
     cfg = ctx.cfg
     try:
         rate = ds.rate_hz(cfg)
-        rec = ds.contact_recordings(cfg, rate, lambda *a: None)
+        rec = ds.contact_recordings(cfg, rate)
     except FileNotFoundError:
         return None
     if rec is None:
         return None
     try:
-        splits, _ = ds.load(cfg, ds.base_variant(cfg), log=lambda *a: None)
+        splits, _ = ds.load(cfg, ds.base_variant(cfg))
         sp = splits[ds.default_split(cfg)]
         w_max = max_window(cfg)
         oc = dc["observer"]

@@ -6,6 +6,7 @@ the run's ``detection`` settings.
 from __future__ import annotations
 
 import copy
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -14,6 +15,8 @@ import numpy as np
 from benchmark.detection.contacts import ContactSpec, Injection, inject
 from benchmark.detection.detector import Rows, free_mask
 from benchmark.stages.windows import max_window
+
+logger = logging.getLogger(__name__)
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -160,7 +163,7 @@ def _contacts(ctx):
         return None
     memo = ctx.memo.setdefault("contact_recordings", {})
     if "run" not in memo:
-        memo["run"] = ctx.dataset.contact_recordings(ctx.cfg, ctx.dataset.rate_hz(ctx.cfg), ctx.log)
+        memo["run"] = ctx.dataset.contact_recordings(ctx.cfg, ctx.dataset.rate_hz(ctx.cfg))
     return memo["run"]
 
 

@@ -10,11 +10,15 @@ ones), estimates the payload of each pair (:func:`identification.payload.identif
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from benchmark.data.store import config_hash
 from benchmark.identify_cli import VARIANTS  # noqa: F401 (re-exported; the one definition)
 from benchmark.store import atomic_write_json
+
+logger = logging.getLogger(__name__)
 
 
 def excitation_stage(ctx) -> tuple[dict, object]:
@@ -31,15 +35,15 @@ def excitation_stage(ctx) -> tuple[dict, object]:
     path = ctx.out / "excitation" / f"excitation-{config_hash(key)}.json"
     res = None
     if ctx.resume:
-        d = load_checked(path, key, ctx.log)
+        d = load_checked(path, key)
         if d is not None:
             res = ExcitationResult.from_dict(d)
-            ctx.log(f"excitation: cached {path.name}")
+            logger.info(f"excitation: cached {path.name}")
     if res is None:
         res = optimise_excitation(robot, harmonics=ex["harmonics"], period_s=ex["period_s"], n_grid=ex["n_grid"],
                                   starts=ex["starts"], seed=ex["seed"], criterion=ex["criterion"],
                                   max_iter=ex["max_iter"], time_limit_s=ex["time_limit_s"],
-                                  n_random=ex["n_random"], rest=True, progress=ctx.log)
+                                  n_random=ex["n_random"], rest=True)
         save_checked(path, key, res.to_dict())
     t = np.linspace(0.0, res.period_s, 400)
     q, qd, qdd = res.sample(t)
@@ -58,7 +62,7 @@ def identification_stage(ctx, excitation=None) -> dict:
     (``raw``) goes to ``<out>/identification.json``."""
     from benchmark.identify_cli import format_report, identify_samples, jsonable, samples_of
 
-    runs = ctx.dataset.identification_runs(ctx.cfg, ctx.splits[ctx.base_variant], excitation, ctx.log)
+    runs = ctx.dataset.identification_runs(ctx.cfg, ctx.splits[ctx.base_variant], excitation)
     robot = ctx.robot
     train = samples_of(runs.train, runs.filter, runs.cutoff_hz, references=False)
     sets = {name: samples_of(clips, runs.filter, runs.cutoff_hz) for name, clips in runs.validation.items()}
@@ -69,7 +73,7 @@ def identification_stage(ctx, excitation=None) -> dict:
         parts = {name: (np.arange(len(val)) >= a) & (np.arange(len(val)) < b)
                  for name, a, b in zip(sets, bounds[:-1], bounds[1:])}
     res = identify_samples(robot, train, val, VARIANTS, rotor_inertia=runs.rotor_inertia, moving=True,
-                           reference_labels=runs.reference_labels, val_parts=parts, log=ctx.log)
+                           reference_labels=runs.reference_labels, val_parts=parts)
     lines = [runs.header, *runs.notes, format_report(res)]
     payload = {}
     for pair in runs.payload:
@@ -81,7 +85,7 @@ def identification_stage(ctx, excitation=None) -> dict:
                      f"[{', '.join(f'{x:.3f}' for x in est['com_m'])}] m in the last link's frame (point mass)")
     lines += list(runs.footer)
     text = "\n".join(lines)
-    ctx.log(text)
+    logger.info(text)
     validation = {k: {"rmse": e["all"]["rmse"], "rel_rmse_pct": e["all"]["nrms_pct"], "rel_pct": e["all"]["rel_pct"]}
                   for k, e in res["models"].items()}
     out = {"title": runs.title, "text": text, "validation": validation, "models": jsonable(res)["models"],

@@ -22,6 +22,7 @@ their names is discarded and its unit recomputed (:func:`benchmark.artifacts.che
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +31,8 @@ from benchmark import artifacts
 from benchmark import cache as cache_mod
 from benchmark import metrics as metrics_mod
 from benchmark.stages.units import OUTPUTS, detection_applies
+
+logger = logging.getLogger(__name__)
 
 
 def store(ctx, unit, rec: dict) -> dict:
@@ -80,15 +83,15 @@ def residuals(ctx, unit, rec: dict) -> dict:
     from benchmark.stages import detection as detection_stage
 
     ident = _residuals_ident(ctx, unit)
-    got = cache_mod.load_checked(_residuals_path(ctx, unit, ident), ident, ctx.log)
+    got = cache_mod.load_checked(_residuals_path(ctx, unit, ident), ident)
     if got is not None:
         if "failure" in got:
             return got
         try:
             return {k: None if d is None else artifacts.get_array(ctx.out, d) for k, d in got.items()}
         except artifacts.ArtifactError as exc:
-            ctx.log(f"detection residuals of {unit.label()}: {exc}; predicting them again")
-    ctx.log(f"detection: {unit.label()}: residuals on the detection windows from its stored predictor (no refit)")
+            logger.info(f"detection residuals of {unit.label()}: {exc}; predicting them again")
+    logger.info(f"detection: {unit.label()}: residuals on the detection windows from its stored predictor (no refit)")
     try:
         model = artifacts.load_model(ctx.out, rec["artifacts"]["model"])
     except (artifacts.ArtifactError, ValueError) as exc:
@@ -142,7 +145,7 @@ def detection_scores(ctx, unit, rec: dict) -> dict:
     ident = {"residuals": _residuals_ident(ctx, unit), "settings": detection_stage.detection_config(ctx.cfg),
              "code": cache_mod.code_version(cache_mod.DETECTION_SOURCES), "label": ctx.dataset.label}
     path = ctx.out / "units" / "detection" / "scores" / f"{config_hash(ident)}.json"
-    got = cache_mod.load_checked(path, ident, ctx.log)
+    got = cache_mod.load_checked(path, ident)
     if got is not None:
         return got
     res = detection_stage.score_unit(ctx, unit, residuals(ctx, unit, rec))
