@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 PROFILE ?= paper
 DATASET ?= twin
 
-.PHONY: setup test lint benchmark quick bench ur10e twin clean
+.PHONY: setup test lint benchmark quick bench ur10e twin profiles-readme clean
 
 setup: $(STAMP)
 
@@ -37,6 +37,9 @@ twin: $(STAMP)
 
 ur10e: $(STAMP)
 	$(BIN)/python -m benchmark ur10e
+
+profiles-readme: $(STAMP)
+	$(BIN)/python -m benchmark.settings --readme > benchmark/profiles/README.md
 
 clean:
 	rm -rf reports/out .cache

@@ -91,11 +91,11 @@ class TwinConfig:
     """Everything that defines a twin dataset (its hash keys the cache). Units in the field comments."""
 
     seed: int = 0
-    n_train: int = 91
-    n_test: int = 91
-    train_samples: int = 10_000
+    n_train: int = 91  # training clips (each of the paper's three sets gets >= 15 of them)
+    n_test: int = 91  # test clips
+    train_samples: int = 10_000  # samples per training clip
     test_samples: tuple[int, int] = (2_000, 3_000)  # uniform range of a test clip's length
-    rate_hz: float = 24.0
+    rate_hz: float = 24.0  # sample rate [Hz]
     noise_scale: float = 1.0  # multiplies the current (and velocity) noise; sweeps use 1, 3, 6
     low_load_gain: float = 1.0  # noise at zero current is (1 + gain) / 1 x the high-current noise
     param_seed: int = 2024  # draws the true parameters
@@ -116,7 +116,7 @@ class TwinConfig:
     encoder_counts: int = 4096  # per motor revolution
     velocity_window_s: float = 0.004  # s, the drive's velocity estimate window (sets its quantisation)
     velocity_noise: float = 0.002  # rad/s std at noise_scale 1
-    adc_bits: int = 12
+    adc_bits: int = 12  # current ADC resolution [bits] over +- tau_max / (K1 K2)
     q_range: tuple[float, ...] = (3.0, 0.6, 1.5, 3.0, 2.0, 3.0)  # rad, targets within +- this (and the limits)
     max_step: tuple[float, ...] = (1.6, 1.2, 1.4, 2.0, 2.0, 2.0)  # rad, largest move per segment
     accel_frac: tuple[float, float] = (0.5, 1.0)  # per-clip peak acceleration / (accel_scale qdd_max)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import fields
 
 import numpy as np
 
@@ -28,17 +27,11 @@ class TwinDataset(Dataset):
         return "SIMULATED data (CURA6 twin)"
 
     def twin_config(self, cfg: dict, noise_scale: float | None = None):
-        """The :class:`~benchmark.data.twin.TwinConfig` of the run (``twin.overrides`` checked against its fields)."""
+        """The :class:`~benchmark.data.twin.TwinConfig` of the run (``twin.overrides`` keys and types are checked
+        by :mod:`benchmark.settings`; values the config itself refuses raise :class:`ConfigError`)."""
         from benchmark.data.twin import TwinConfig
 
-        over = dict(cfg["twin"]["overrides"])
-        valid = {f.name: f for f in fields(TwinConfig)}
-        bad = sorted(set(over) - set(valid))
-        if bad:
-            raise ConfigError(f"unknown config key(s) twin.overrides.{bad}; valid: {sorted(valid)}")
-        for k, v in over.items():
-            if isinstance(v, list):
-                over[k] = tuple(v)
+        over = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["twin"]["overrides"].items()}
         scale = float(cfg["twin"]["noise_scale"] if noise_scale is None else noise_scale)
         try:
             return TwinConfig(seed=cfg["twin"]["seed"], noise_scale=scale, **over)
@@ -47,7 +40,6 @@ class TwinDataset(Dataset):
 
     def check_config(self, cfg: dict) -> None:
         from benchmark.data.splits import SETS
-        from benchmark.data.twin import TwinConfig
 
         splits = cfg["splits"]
         if not isinstance(splits, list) or not splits or any(x not in SETS for x in splits):
@@ -57,15 +49,7 @@ class TwinDataset(Dataset):
             if cfg[kind]["enabled"] and cfg[kind]["split"] not in splits:
                 raise ConfigError(f"config key '{kind}.split' = {cfg[kind]['split']!r}: expected one of the run's "
                                   f"splits {splits}")
-        self.twin_config(cfg)  # unknown fields and values the TwinConfig refuses
-        defaults = TwinConfig()
-        for k, v in cfg["twin"]["overrides"].items():
-            d = getattr(defaults, k)
-            if isinstance(d, bool) != isinstance(v, bool) or (
-                    isinstance(d, (int, float)) and not isinstance(v, (int, float))) or (
-                    isinstance(d, tuple) and not isinstance(v, (list, tuple))):
-                raise ConfigError(f"config key 'twin.overrides.{k}' = {v!r}: expected a value like the default "
-                                  f"{d!r} ({type(d).__name__})")
+        self.twin_config(cfg)  # values the TwinConfig refuses
 
     def robot(self, cfg: dict):
         from identification.cura6 import cura6

@@ -71,19 +71,10 @@ class UR10eDataset(Dataset):
         return GAIN_SETS[cfg["ur10e"]["gains"]]
 
     def check_config(self, cfg: dict) -> None:
-        from benchmark.data.ur10e import GAIN_SETS
-
-        u = cfg["ur10e"]
-        if u["gains"] not in GAIN_SETS:
-            raise ConfigError(f"config key 'ur10e.gains' = {u['gains']!r}; expected one of {sorted(GAIN_SETS)}")
-        if not isinstance(u["decimate"], int) or isinstance(u["decimate"], bool) or u["decimate"] < 1:
-            raise ConfigError(f"config key 'ur10e.decimate' = {u['decimate']!r}; expected an integer >= 1")
-        if not isinstance(u["folds"], int) or isinstance(u["folds"], bool) or not 2 <= u["folds"] <= 18:
-            raise ConfigError(f"config key 'ur10e.folds' = {u['folds']!r}; expected an integer in 2..18 (folds of "
-                              "the 18 unloaded runs)")
-        if not isinstance(u["splits"], list) or not u["splits"] or any(x not in SPLITS for x in u["splits"]):
-            raise ConfigError(f"config key 'ur10e.splits' = {u['splits']!r}; expected a non-empty list of "
-                              f"{', '.join(SPLITS)}")
+        """What the typed ``ur10e`` section (:mod:`benchmark.settings`: gains, decimate, folds, split names) leaves:
+        at least one split."""
+        if not cfg["ur10e"]["splits"]:
+            raise ConfigError(f"config key 'ur10e.splits' = []; expected a non-empty list of {', '.join(SPLITS)}")
 
     def robot(self, cfg: dict):
         from identification.urdf import from_urdf

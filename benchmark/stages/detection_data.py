@@ -30,9 +30,9 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 def detection_config(cfg: dict) -> dict:
-    """The run's ``detection`` section (a copy). Its defaults have one place, the schema profile ``paper.json``
-    (keys documented in ``benchmark/profiles/README.md``), under every configuration :func:`benchmark.config.load`
-    builds, so every key is present."""
+    """The run's ``detection`` section (a copy). Its defaults have one place, :mod:`benchmark.settings` (keys
+    documented in the generated ``benchmark/profiles/README.md``), under every configuration
+    :func:`benchmark.config.load` builds, so every key is present."""
     return copy.deepcopy(cfg["detection"])
 
 
