@@ -229,7 +229,7 @@ def identification_section(n_samples: int) -> None:
     import tempfile
 
     from benchmark.data import generic
-    from benchmark.identify_cli import VARIANTS, acceleration_of
+    from benchmark.identify import VARIANTS, acceleration_of
     from identification.friction import friction_model
     from identification.identify import Layout, SampleCache, accumulate, identify
     from identification.normal_equations import accumulate_normal

@@ -20,9 +20,9 @@ every error names the manifest file and the key.
   instead of differentiating, for the identification stage and for every predictor's windows (such a clip enters
   its split already prepared, :class:`benchmark.data.preprocess.Prepared`, so the unit's filter does not apply to
   it); the run's log, the summary and the identification text say so.
-* **Identification stage**: every variant of :data:`benchmark.identify_cli.VARIANTS` on the
+* **Identification stage**: every variant of :data:`benchmark.identify.VARIANTS` on the
   ``identification`` clips, validated on the ``validation`` clips, beside the URDF's own model (the prior row); the
-  core is :mod:`benchmark.identify_cli`. Without identification clips the default split's training clips are used
+  core is :mod:`benchmark.identify`. Without identification clips the default split's training clips are used
   (and its test clips without validation clips); the text says so.
 * **Noise floor**: with ``simulated: true`` and ``tau_true1..n`` columns, :meth:`FolderDataset.noise_free_torque`.
 * **Checked before the run starts** (:meth:`FolderDataset.load`, called before the run takes its lock): every file
@@ -221,7 +221,7 @@ class FolderDataset(Dataset):
             return self._clips
         from benchmark.data.preprocess import resample_clip
         from benchmark.data.schema import BadInputError, ClipMeta
-        from benchmark.identify_cli import load_clip
+        from benchmark.identify import load_clip
 
         m = self.manifest
         robot = self.robot()
@@ -277,7 +277,7 @@ class FolderDataset(Dataset):
         """Enough identification samples for every variant of the identification stage (``BadInputError``
         naming the clips' files otherwise), checked with the dataset, before any stage runs."""
         from benchmark.data.schema import BadInputError
-        from benchmark.identify_cli import VARIANTS
+        from benchmark.identify import VARIANTS
         from identification.friction import friction_model
         from identification.identify import Layout
         from identification.regressor import DEFAULT_COULOMB_EPS
