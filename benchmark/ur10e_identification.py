@@ -37,12 +37,11 @@ import argparse
 import json
 import logging
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from benchmark.data.preprocess import FILTERS, acceleration
+from benchmark.data.preprocess import FILTERS
 from benchmark.data.schema import Clip
 from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of
 from benchmark.identify import VARIANTS
@@ -61,32 +60,23 @@ STATED_PAYLOAD_KG = 2.805
 
 
 
-@dataclass
-class Samples:
-    """Concatenated samples (N, 6): rad, rad/s, rad/s^2, Nm; ``tau_des`` [Nm] where the files hold it."""
-
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray
-    tau_des: np.ndarray | None = None
-    files: list[str] = field(default_factory=list)
-
-
-def load_samples(paths: list[Path], gains: np.ndarray, filter: str = "zero_phase") -> Samples:
-    """Load, repair (reporting every dropped row), derive acceleration per file, concatenate."""
-    parts: list[tuple[Clip, np.ndarray]] = []
+def load_clips(paths: list[Path], gains: np.ndarray) -> list[Clip]:
+    """The recordings, repaired (every dropped row reported as a warning), torque = ``gains`` [Nm/A] x current."""
+    out = []
     for p in paths:
         clip, report = load_ur10e_csv_report(p, repair=True, gains=gains)
         if report.dropped_rows:
             logger.warning(str(report))
-        parts.append((clip, acceleration(clip.t, clip.qd, kind=filter)))
-    has_des = all("tau_des" in c.extra for c, _ in parts)
-    return Samples(
-        q=np.concatenate([c.q for c, _ in parts]), qd=np.concatenate([c.qd for c, _ in parts]),
-        qdd=np.concatenate([a for _, a in parts]), tau=np.concatenate([c.tau for c, _ in parts]),
-        tau_des=np.concatenate([c.extra["tau_des"] for c, _ in parts]) if has_des else None,
-        files=[p.name for p in paths])
+        out.append(clip)
+    return out
+
+
+def load_samples(paths: list[Path], gains: np.ndarray, filter: str = "zero_phase"):
+    """The recordings' samples, acceleration per file (``filter`` Butterworth at 2 Hz + difference), concatenated
+    (:class:`benchmark.identify.Samples`)."""
+    from benchmark.identify import samples_of
+
+    return samples_of(load_clips(paths, gains), filter, references=False)
 
 
 def identification_files(root: Path) -> list[Path]:
@@ -112,14 +102,8 @@ def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_p
     files = files if files is not None else identification_files(root)
     t0 = time.perf_counter()
 
-    def load(p: Path) -> Clip:
-        clip, report = load_ur10e_csv_report(p, repair=True, gains=g)
-        if report.dropped_rows:
-            logger.warning(str(report))
-        return clip
-
-    train = samples_of([load(p) for p in files], filter, references=False)
-    val = samples_of([load(root / VALIDATION_FILE)], filter)
+    train = samples_of(load_clips(files, g), filter, references=False)
+    val = samples_of(load_clips([root / VALIDATION_FILE], g), filter)
     logger.info(f"UR10e identification (MEASURED data, torque = {gains} x current, acceleration: {filter} 2 Hz "
                 f"Butterworth + difference): {len(files)} unloaded runs, {len(train)} samples")
     res = identify_samples(robot, train, val, variants, rotor_inertia=True, moving=True,
