@@ -120,12 +120,12 @@ def model_bytes(pred_obj) -> bytes:
 
 
 def load_model(out: Path, d: str):
-    """The predictor stored as blob ``d`` (hash-checked, then loaded by :func:`learners.base.load`)."""
+    """The predictor stored as blob ``d`` (hash-checked, then loaded by :func:`learners.io.load`)."""
     import os
     import tempfile
 
     import learners.registry  # noqa: F401 (the allow-list of the file format)
-    from learners.base import load
+    from learners.io import load
 
     data = get(out, d, "model")
     fd, tmp = tempfile.mkstemp(suffix=".model")

@@ -14,7 +14,8 @@ from __future__ import annotations
 from typing import Any
 
 from learners.arx import ARXPredictor
-from learners.base import Predictor, use_registry
+from learners.base import Predictor
+from learners.io import use_registry
 from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
 from learners.persistence import PersistencePredictor
 from learners.physics import ClassicalPersistencePredictor, ClassicalPredictor, HybridPredictor
@@ -70,7 +71,7 @@ for _base in ("arx", "lstm", "mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_o
     REGISTRY[f"{_base}_inc"] = (_cls, {**_kw, "target": "increment"}, FORECASTS, _d)
 
 TASKS_OF: dict[str, tuple[str, ...]] = {k: v[2] for k, v in REGISTRY.items()}
-use_registry(REGISTRY)  # the allow-list of the safe file format (learners.base never imports this module)
+use_registry(REGISTRY)  # the allow-list of the safe file format (learners.io never imports this module)
 
 
 def names(task: str | None = None) -> list[str]:

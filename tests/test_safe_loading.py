@@ -1,4 +1,4 @@
-"""Nothing loaded runs code: predictor files (learners.base save/load) and the cached C kernel (identification._fast).
+"""Nothing loaded runs code: predictor files (learners.io save/load) and the cached C kernel (identification._fast).
 
 * Every registry predictor, fitted on tiny windows, round-trips through a file that ``torch.load(weights_only=True)``
   reads (metadata JSON + tensors only): predictions are bit-for-bit equal after loading.
@@ -27,7 +27,7 @@ from identification.cura6 import cura6
 from identification.regressor import chain_of
 from identification.robot import Payload, RobotModel
 from identification.urdf import from_urdf
-from learners import base
+from learners import io as predictor_io
 from learners.base import load
 from learners.registry import REGISTRY, TASKS_OF, make, option_names
 
@@ -141,9 +141,9 @@ def test_robot_rebuilt_exactly(robot, tmp_path) -> None:
     rng = np.random.default_rng(0)
     (tmp_path / "arm.urdf").write_text(cura6().to_urdf())
     for r in (robot, from_urdf(tmp_path / "arm.urdf", name="from_urdf"), unaligned_robot(rng)):
-        enc = base._Encoder()
+        enc = predictor_io._Encoder()
         text = json.dumps(enc.encode(r, "robot"), allow_nan=False)
-        back = base._Decoder(enc.tensors).decode(json.loads(text))
+        back = predictor_io._Decoder(enc.tensors).decode(json.loads(text))
         assert back.to_urdf() == r.to_urdf() and back.name == r.name and back.payload == r.payload
         assert np.array_equal(back.params(), r.params())
         for a, b in zip(vars(chain_of(back)).values(), vars(chain_of(r)).values()):
@@ -169,7 +169,7 @@ class Exploit:
 def test_pickle_that_would_run_code_is_refused(tmp_path) -> None:
     marker = tmp_path / "code_ran"
     for i, obj in enumerate([Exploit(marker), {"meta": Exploit(marker), "tensors": {}},
-                             {"format": base.FORMAT, "version": 1, "class": "learners.tcn.TCNPredictor",
+                             {"format": predictor_io.FORMAT, "version": 1, "class": "learners.tcn.TCNPredictor",
                               "params": {}, "name": None, "state": {"module_": Exploit(marker)}}]):
         path = tmp_path / f"evil{i}.pt"
         torch.save(obj, path)
@@ -209,7 +209,7 @@ def test_malformed_content_is_refused(saved, tmp_path) -> None:
     with pytest.raises(ValueError, match=r"IdentifiedModel has no field\(s\) \['hook'\]"):
         load(rewrite(saved, tmp_path / "field.pt", lambda m: m["state"]["model_"]["fields"].update({"hook": 1})))
     with pytest.raises(ValueError, match="format version 1"):
-        torch.save({"format": base.FORMAT, "version": 1, "state": {}}, tmp_path / "v1.pt")
+        torch.save({"format": predictor_io.FORMAT, "version": 1, "state": {}}, tmp_path / "v1.pt")
         load(tmp_path / "v1.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a torch file at all")
     with pytest.raises(ValueError, match="refused"):
