@@ -78,7 +78,7 @@ def load_checked(path: Path, key: dict) -> dict | None:
 UNIT_SOURCES = ("learners", "identification", "benchmark/data", "benchmark/datasets", "benchmark/artifacts.py",
                 "benchmark/stages/windows.py", "benchmark/stages/units.py")
 #: what a unit's residuals on the detection windows depend on besides its fitted predictor (the injected clips)
-DETECTION_SOURCES = ("benchmark/detection", "benchmark/stages/detection.py")
+DETECTION_SOURCES = ("benchmark/detection", "benchmark/stages/detection.py", "benchmark/stages/detection_data.py")
 
 
 @cache
