@@ -30,7 +30,7 @@ quick: $(STAMP)
 	$(BIN)/python -m benchmark run --profile quick --dataset $(DATASET)
 
 bench: $(STAMP)
-	$(BIN)/python -m benchmark.perf
+	$(BIN)/python -m benchmark.tools.perf
 
 twin: $(STAMP)
 	$(BIN)/python -m benchmark twin

@@ -16,7 +16,7 @@ vector is laid out in that order: ``[theta_rb | theta_f | theta_ia]`` (:class:`L
   whole regressor;
 * :mod:`identification.ols`: ``ols`` and ``wls``; :mod:`identification.lmi`: ``lmi`` and its physical bounds;
 * :mod:`identification.model`: the result, :class:`IdentifiedModel`, and :func:`relative_error_pct`;
-* :mod:`identification.simulate` (simulated runs) and :mod:`identification.prior_sweep` (the sweep that chose the
+* :mod:`identification.simulate` (simulated runs) and :mod:`benchmark.tools.prior_sweep` (the sweep that chose the
   LMI prior weight; measured tables in ``docs/identification.md``).
 
 The names of those modules are re-exported here, so ``from identification.identify import ...`` keeps working.

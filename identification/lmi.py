@@ -25,7 +25,7 @@ despite solver tolerance. ``solver`` / ``solver_options``: any cvxpy solver that
 its keyword options (default Clarabel at its default tolerances).
 
 **Why lambda = 100** (:data:`DEFAULT_REGULARIZATION`): the prior-weight sweep on simulated CURA6 runs
-(:mod:`identification.prior_sweep`); the measured tables and the command that regenerates them are in
+(:mod:`benchmark.tools.prior_sweep`); the measured tables and the command that regenerates them are in
 ``docs/identification.md``. In short: well excited, lambda does not matter up to 1e3; weakly excited, the held-out
 error is lowest near lambda = 100, and without a prior the link masses are off by hundreds of kg.
 
@@ -50,7 +50,7 @@ from identification.least_squares import Layout, LeastSquaresData
 from identification.ols import _weights
 from identification.parameters import N_INERTIAL
 
-DEFAULT_REGULARIZATION = 100.0  # lambda [Nm^2 per squared parameter unit], chosen by identification.prior_sweep
+DEFAULT_REGULARIZATION = 100.0  # lambda [Nm^2 per squared parameter unit], chosen by benchmark.tools.prior_sweep
 DEFAULT_PD_MARGIN = 1e-6  # eps_pd: smallest allowed pseudo-inertia eigenvalue [kg m^2 / kg]
 DEFAULT_SOLVER = "CLARABEL"  # cvxpy solver of the LMI problem
 

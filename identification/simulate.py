@@ -1,6 +1,6 @@
 """Simulated identification runs: a "true" arm perturbed off a nominal one, and its measured torque.
 
-Used by the prior-weight sweep (:mod:`identification.prior_sweep`), the example folder
+Used by the prior-weight sweep (:mod:`benchmark.tools.prior_sweep`), the example folder
 (:mod:`benchmark.example_folder`) and the tests. SIMULATED data only.
 """
 

@@ -259,7 +259,7 @@ def test_a_larger_budget_changes_nothing_before_the_smaller_one_ends(schedule: s
 
 
 def test_bench_quick_runs_and_fast_paths_agree(capsys) -> None:
-    from learners.bench import main
+    from benchmark.tools.learners_bench import main
 
     res = main(quick=True, threads=1)
     torch.set_num_threads(1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from benchmark.tools.prior_sweep import prior_weight_sweep
 from identification.cura6 import cura6
 from identification.excitation import random_feasible_trajectory
 from identification.identify import (
@@ -18,7 +19,6 @@ from identification.identify import (
     simulate_run,
 )
 from identification.parameters import N_INERTIAL
-from identification.prior_sweep import prior_weight_sweep
 from identification.robot import Payload
 
 NOISE = np.asarray(SWEEP_NOISE)

@@ -1,4 +1,4 @@
-"""Speed figures of the learners, measured in one run (``make bench`` calls :func:`main` via benchmark.perf).
+"""Speed figures of the learners, measured in one run (``make bench`` calls :func:`main` via benchmark.tools.perf).
 
 1. Training throughput (windows/s, Adam + MSE, batch 512, window 16 x 24 features, synthetic standardised data) of
    CNN-TCN, TCN and the LSTMs, on the threads the trainer uses. For the TCNs two variants of the same weights:

@@ -1,4 +1,4 @@
-"""``make bench`` / ``python -m benchmark.perf``: per-sample cost of the regressors against the naive baseline.
+"""``make bench`` / ``python -m benchmark.tools.perf``: per-sample cost of the regressors against the naive baseline.
 
 Measured in one run, on the same random states (CURA6 with a payload, and the UR10e when its URDF is present):
 
@@ -20,7 +20,7 @@ Identification (``--only identification``, ``--id-samples``): rows/s of loading 
 the normal-equation accumulation and of each identification variant, each with the ratio to its reference in the
 same run (the row-by-row CSV parser; the QR compression of the whole regressor).
 
-Then, if the module ``learners.bench`` exists and has ``main()``, its benchmark runs in a separate section.
+Then the learners' benchmark (:mod:`benchmark.tools.learners_bench`) runs in a separate section.
 
 ``--only executors [--profile quick]`` runs a profile under the ``serial`` and the ``local`` executor back to back
 (fresh output folders, no cache) and prints both wall times and the speed-up (``make bench`` skips it: the paper
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import importlib
 import logging
 import os
 import sys
@@ -277,16 +276,9 @@ def identification_section(n_samples: int) -> None:
 
 
 def learners_section() -> None:
+    from benchmark.tools.learners_bench import main
+
     print("== learners ==")
-    try:
-        mod = importlib.import_module("learners.bench")
-    except ImportError as exc:
-        print(f"(learners.bench not available: {exc})")
-        return
-    main = getattr(mod, "main", None)
-    if main is None:
-        print("(learners.bench has no main())")
-        return
     main()
 
 
@@ -308,7 +300,7 @@ def executors_section(profile: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m benchmark.perf", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmark.tools.perf", description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=["regressor", "identification", "learners", "executors"], default=None,
                     help="run one section only")
     ap.add_argument("--profile", default="quick", help="profile of the executors section (default quick)")

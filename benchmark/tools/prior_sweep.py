@@ -1,6 +1,6 @@
 """The prior-weight sweep behind :data:`identification.lmi.DEFAULT_REGULARIZATION` (a tool, not the library).
 
-``python -m identification.prior_sweep`` prints the held-out error of the LMI identification of simulated CURA6
+``python -m benchmark.tools.prior_sweep`` prints the held-out error of the LMI identification of simulated CURA6
 runs against the prior weight ``lambda`` for seed 0 (about 2 s on 2 cores); ``docs/identification.md`` holds the
 measured tables (seeds 0-4) and what they say.
 """
@@ -37,7 +37,7 @@ def prior_weight_sweep(lambdas: Sequence[float] = SWEEP_LAMBDAS, *, fill: float 
     truth) [%], the largest link-mass error [%] and COM error [m] against the truth, and the solve time [s].
 
     The measured table (seeds 0-4) and the choice of :data:`identification.lmi.DEFAULT_REGULARIZATION` it
-    supports are in ``docs/identification.md``; ``python -m identification.prior_sweep`` prints seed 0.
+    supports are in ``docs/identification.md``; ``python -m benchmark.tools.prior_sweep`` prints seed 0.
     """
     nominal = cura6()
     truth = perturbed_robot(nominal, seed)
@@ -83,7 +83,7 @@ def format_sweep(rows: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":  # python -m identification.prior_sweep
+if __name__ == "__main__":  # python -m benchmark.tools.prior_sweep
     for fill_ in (1.0, 0.3):
         print(f"fill = {fill_} (training excitation amplitude; held out at full amplitude)")
         print(format_sweep(prior_weight_sweep(fill=fill_)))
