@@ -182,14 +182,15 @@ def variants_of(methods: Sequence[str] | None, frictions: Sequence[str] | None) 
 
 def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tuple[str, str, str]], *,
                      rotor_inertia: bool = False, moving: bool = True, reference_labels: dict[str, str] | None = None,
-                     val_parts: dict[str, np.ndarray] | None = None) -> dict:
+                     val_parts: dict[str, np.ndarray] | None = None, prior_label: str = PRIOR_LABEL) -> dict:
     """Identify every variant on ``train``, score it with the prior and the reference torques on ``val``.
 
     Returns ``{"n_train", "n_val", "files_train", "files_val", "acceleration_train", "acceleration_val",
     "rest_fraction", "models": {label: entry}, "_models": {label: IdentifiedModel}}``; each entry holds
     ``method``, ``friction``, ``all`` (and ``moving``) :func:`errors`, training residual RMS [Nm] and timing.
     ``val_parts`` (``{name: boolean row mask of val}``, several validation sets pooled in ``val``): each entry also
-    holds ``parts``, the :func:`errors` of every set.
+    holds ``parts``, the :func:`errors` of every set. ``prior_label``: the name of the prior row (the robot model's
+    own parameters, never fitted).
     """
     from benchmark.data.motion import moving_mask
     from identification.identify import SampleCache, identify
@@ -210,7 +211,7 @@ def identify_samples(robot, train: Samples, val: Samples, variants: Sequence[tup
         return out
 
     prior_rms = np.sqrt(np.mean((prior_torque(robot, train.q, train.qd, train.qdd) - train.tau) ** 2, axis=0))
-    res["models"][PRIOR_LABEL] = entry(prior_torque(robot, val.q, val.qd, val.qdd), method="prior",
+    res["models"][prior_label] = entry(prior_torque(robot, val.q, val.qd, val.qdd), method="prior",
                                        friction="urdf", train_rms=prior_rms.tolist())
     models = {}
     cache = SampleCache()  # the variants share the normal equations of the training samples

@@ -113,3 +113,7 @@ def make_windows(clips, window: int, task: str = "forecast", filter: str | None 
                      clip_id=cat("clip_id"), moving=cat("moving"))
 
 
+def max_window(cfg: dict) -> int:
+    """The longest window of the run: it decides the evaluated samples of every unit."""
+    ws = cfg["window_sweep"]
+    return max([cfg["window"]] + (list(ws["windows"]) if ws["enabled"] else []))

@@ -73,6 +73,7 @@ class IdentificationRuns:
     filter: str = "zero_phase"
     rotor_inertia: bool = False
     reference_labels: dict[str, str] = field(default_factory=dict)
+    prior_label: str = "prior (URDF)"  # the row of the nominal model, never fitted
     payload: tuple[PayloadPair, ...] = ()
     notes: tuple[str, ...] = ()
     footer: tuple[str, ...] = ()

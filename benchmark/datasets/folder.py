@@ -312,7 +312,7 @@ class FolderDataset(Dataset):
         """``{name: Split}`` of raw clips (clips with qdd columns already prepared), 80/20 train/validation."""
         from benchmark.data.schema import BadInputError
         from benchmark.data.splits import Split, parse_fold, train_validation
-        from benchmark.stages.windows import max_window
+        from benchmark.data.windows import max_window
 
         m = self.manifest
         clips = self.clips()

@@ -133,7 +133,7 @@ class TwinDataset(Dataset):
         return IdentificationRuns(
             title="Identification on the twin's excitation run (SIMULATED)", train=[runs[0]],
             validation={name: list(sp.test) for name, sp in splits.items()}, header=header, cutoff_hz=cut,
-            reference_labels={"tau_true": "tau_true (noise-free)"},
+            reference_labels={"tau_true": "tau_true (noise-free)"}, prior_label="prior (nominal CURA6)",
             payload=(PayloadPair("loaded vs unloaded run of the excitation trajectory", runs[0], runs[1], p_kg,
                                  "true"),),
             footer=("true link masses [kg] (twin ground truth) " + " ".join(f"{x:.2f}" for x in masses),))

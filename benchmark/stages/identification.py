@@ -73,7 +73,7 @@ def identification_stage(ctx, excitation=None) -> dict:
         parts = {name: (np.arange(len(val)) >= a) & (np.arange(len(val)) < b)
                  for name, a, b in zip(sets, bounds[:-1], bounds[1:])}
     res = identify_samples(robot, train, val, VARIANTS, rotor_inertia=runs.rotor_inertia, moving=True,
-                           reference_labels=runs.reference_labels, val_parts=parts)
+                           reference_labels=runs.reference_labels, val_parts=parts, prior_label=runs.prior_label)
     lines = [runs.header, *runs.notes, format_report(res)]
     payload = {}
     for pair in runs.payload:

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from benchmark.data.windows import WindowSet, is_forecast, make_windows
+from benchmark.data.windows import WindowSet, is_forecast, make_windows, max_window  # noqa: F401 (re-exported)
 
 
 def trimmed_windows(clips, window: int, task: str, filt: str, w_max: int, cutoff_hz: float) -> WindowSet:
@@ -83,12 +83,6 @@ def score_parts(split, pred: np.ndarray, y: np.ndarray, moving: np.ndarray, clip
     parts = {p: metrics_mod.compute_all(pred[m], y[m], None if moving is None else moving[m])
              for p, m in masks.items()}
     return {"metrics": next(iter(parts.values())), "test_parts": parts}
-
-
-def max_window(cfg: dict) -> int:
-    """The longest window of the run: it decides the evaluated samples of every unit."""
-    ws = cfg["window_sweep"]
-    return max([cfg["window"]] + (list(ws["windows"]) if ws["enabled"] else []))
 
 
 def data_for(ctx, unit) -> UnitData:
