@@ -64,7 +64,7 @@ def load_checked(path: Path, key: dict) -> dict | None:
         elif blob.get("checksum") != checksum(blob["record"]):
             why = "fails its checksum (edited or corrupted)"
     if why is not None:
-        logger.info(f"cache: discarding {path} -- {why}; recomputing")
+        logger.warning(f"cache: discarding {path} -- {why}; recomputing")
         try:
             path.unlink()
         except OSError:

@@ -360,7 +360,7 @@ def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | Non
             raise
         pool.executor.shutdown(wait=True)
         for i in sorted(broken):
-            logger.info(f"a worker died; retrying {units[i].label()} alone")
+            logger.warning(f"a worker died; retrying {units[i].label()} alone")
             solo = _Pool(1, n_threads)
             try:
                 rec = solo.executor.submit(_work, units[i]).result()

@@ -200,7 +200,7 @@ class Runner:
     def _finish(self, unit: Unit, rec: dict, bar) -> dict:
         if rec.get("status") == "failed":
             self.n_failed += 1
-            logger.info(f"unit FAILED: {unit.label()}: {rec.get('failure')}")
+            logger.warning(f"unit FAILED: {unit.label()}: {rec.get('failure')}")
         else:
             from benchmark.stages import score as score_stage
             from benchmark.stages.units import OUTPUTS
@@ -210,7 +210,7 @@ class Runner:
             rec = score_stage.store(self.context(), unit, rec)
             cache_mod.save_checked(self.unit_path(unit), self.unit_ident(unit), rec)
             logger.info(f"unit done: {unit.label()} [{rec.get('status')}] sum MAE "
-                     f"{mae:.3f} Nm in {rec.get('wall_s', 0.0):.1f} s")
+                        f"{mae:.3f} Nm in {rec.get('wall_s', 0.0):.1f} s")
         bar.update(1)
         bar.set_postfix_str(f"failed {self.n_failed}")
         return rec
@@ -226,7 +226,7 @@ class Runner:
             return None
         why = artifacts.check(self.out, rec.get("artifacts"))
         if why is not None:
-            logger.info(f"cache: discarding {path} -- {why}; recomputing")
+            logger.warning(f"cache: discarding {path} -- {why}; recomputing")
             path.unlink(missing_ok=True)
             return None
         return rec
@@ -245,7 +245,7 @@ class Runner:
                     continue
             todo.append(i)
         logger.info(f"{len(units)} units: {self.n_cached} from the cache, {len(todo)} to compute "
-                 f"({self.executor} executor)")
+                    f"({self.executor} executor)")
         bar = tqdm(total=len(units), initial=self.n_cached, desc="units", unit="unit", file=sys.stderr,
                    dynamic_ncols=True)
         ctx = self.context()
@@ -336,7 +336,7 @@ class Runner:
             logger.info(f"  {k:<16} {v:8.1f} s")
         logger.info(f"  {'total':<16} {results['run']['wall_s']:8.1f} s")
         if self.n_failed:
-            logger.info(f"{self.n_failed} unit(s) FAILED (see the report's failure page); exit status 1")
+            logger.warning(f"{self.n_failed} unit(s) FAILED (see the report's failure page); exit status 1")
         logger.info(f"report: {pdf}")
         return pdf
 

@@ -133,9 +133,9 @@ def payload_estimates(root: Path, filter: str = "zero_phase",
                      "com_se_m": est.com_se.tolist(), "error_pct": 100 * (est.mass / STATED_PAYLOAD_KG - 1),
                      "gains": np.asarray(g).tolist()}
         logger.info(f"payload ({Path(pair[1]).stem} vs unloaded, gains {name}): m = {est.mass:.3f} +- "
-            f"{est.mass_se:.3f} kg (stated {STATED_PAYLOAD_KG} kg, {out[name]['error_pct']:+.1f}%), "
-            f"com = [{', '.join(f'{x:.3f}' for x in est.com)}] +- [{', '.join(f'{x:.3f}' for x in est.com_se)}] m"
-            " in the wrist-3 frame (point mass)")
+                    f"{est.mass_se:.3f} kg (stated {STATED_PAYLOAD_KG} kg, {out[name]['error_pct']:+.1f}%), "
+                    f"com = [{', '.join(f'{x:.3f}' for x in est.com)}] +- "
+                    f"[{', '.join(f'{x:.3f}' for x in est.com_se)}] m in the wrist-3 frame (point mass)")
     return out
 
 

@@ -88,7 +88,7 @@ class TwinDataset(Dataset):
         sp = paper_splits(clips, n_train=so["n_train"], n_test=so["n_test"], by=so["val_by"])
         splits = {k: v for k, v in sp.items() if k in cfg["splits"]}
         logger.info(f"twin x{scale:g} noise: {len(clips)} clips (SIMULATED); "
-            + "; ".join(v.describe() for v in splits.values()))
+                    + "; ".join(v.describe() for v in splits.values()))
         if scale == self.base_variant(cfg):
             self._clips, self._tc = clips, tc
         return splits, config_hash({"twin": tc.key(), "split": so})
