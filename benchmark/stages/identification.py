@@ -65,13 +65,12 @@ def identification_stage(ctx, excitation=None) -> dict:
     runs = ctx.dataset.identification_runs(ctx.cfg, ctx.splits[ctx.base_variant], excitation)
     robot = ctx.robot
     train = samples_of(runs.train, runs.filter, runs.cutoff_hz, references=False)
-    sets = {name: samples_of(clips, runs.filter, runs.cutoff_hz) for name, clips in runs.validation.items()}
-    val = _pooled(list(sets.values()))
+    val = samples_of([c for clips in runs.validation.values() for c in clips], runs.filter, runs.cutoff_hz)
     parts = None
-    if len(sets) > 1:
-        bounds = np.cumsum([0] + [len(v) for v in sets.values()])
-        parts = {name: (np.arange(len(val)) >= a) & (np.arange(len(val)) < b)
-                 for name, a, b in zip(sets, bounds[:-1], bounds[1:])}
+    if len(runs.validation) > 1:  # the pooled samples are the sets one after the other
+        bounds = np.cumsum([0] + [sum(len(c) for c in clips) for clips in runs.validation.values()])
+        rows = np.arange(len(val))
+        parts = {name: (rows >= a) & (rows < b) for name, a, b in zip(runs.validation, bounds[:-1], bounds[1:])}
     res = identify_samples(robot, train, val, VARIANTS, rotor_inertia=runs.rotor_inertia, moving=True,
                            reference_labels=runs.reference_labels, val_parts=parts, prior_label=runs.prior_label)
     lines = [runs.header, *runs.notes, format_report(res)]
@@ -92,19 +91,6 @@ def identification_stage(ctx, excitation=None) -> dict:
            "payload": payload}
     atomic_write_json(ctx.out / "identification.json", {**out, "raw": jsonable(res)})
     return out
-
-
-def _pooled(sets: list):
-    """Validation sets concatenated into one :class:`benchmark.identify.Samples`."""
-    from benchmark.identify import Samples
-
-    if len(sets) == 1:
-        return sets[0]
-    keys = set.intersection(*(set(s.references) for s in sets))
-    return Samples(q=np.concatenate([s.q for s in sets]), qd=np.concatenate([s.qd for s in sets]),
-                   qdd=np.concatenate([s.qdd for s in sets]), tau=np.concatenate([s.tau for s in sets]),
-                   references={k: np.concatenate([s.references[k] for s in sets]) for k in sorted(keys)},
-                   files=[f for s in sets for f in s.files], acceleration=[a for s in sets for a in s.acceleration])
 
 
 def _payload(robot, pair, runs) -> dict:
