@@ -30,11 +30,13 @@ Reference rows, scored on the same samples with the same thresholds rule:
 * where the dataset knows the noise-free torque (the twin): the **oracle** residual ``tau_measured - tau_true`` (the
   sensor noise alone), the best any model of the torque could do: :func:`oracle_detection`.
 
-**Real contacts** (UR10e ``collision/``, labelled by :mod:`benchmark.detection.labels`): with a dataset that has the
-push recordings (its ``root(cfg)`` folder holds ``collision/``: the UR10e plugin) every unit's predictor and the
+**Real contacts** (:meth:`benchmark.datasets.base.Dataset.contact_recordings`; the UR10e plugin's ``collision/``
+runs, labelled by :mod:`benchmark.detection.labels`): with a dataset that has them every unit's predictor and the
 observer are also scored on them (detection delay from the labelled onset, false alarms outside the episodes);
-otherwise, when ``detection.ur10e_pushes.enabled`` and the UR10e data are present, the observer alone is (identified
-and thresholded on the UR10e excitation runs, MEASURED data, labelled so).
+otherwise, when ``detection.ur10e_pushes.enabled`` and the reference dataset (:data:`REFERENCE_CONTACTS`) has them,
+the observer alone is (identified and thresholded on that dataset's training and validation runs, its label on the
+rows). The split data, the injection and the recordings are :mod:`benchmark.stages.detection_data`; the table rows
+:mod:`benchmark.stages.detection_tables`.
 
 :func:`detection_stage` (after all units) writes ``tables/detection_<split>_<task>.csv|md`` and
 ``tables/detection_ur10e_pushes.csv|md`` and returns the dict stored in ``results.json`` (``pages`` of
