@@ -163,10 +163,6 @@ class Runner:
     def trace_split(self) -> str:
         return self.context().trace_split
 
-    @staticmethod
-    def code_version(sources: tuple[str, ...] = cache_mod.UNIT_SOURCES) -> str:
-        return cache_mod.code_version(tuple(sources))
-
     def context(self):
         """The :class:`~benchmark.stages.context.RunContext` the stages (and the units' workers) receive."""
         from benchmark import executors
@@ -319,7 +315,7 @@ class Runner:
             "seeds": self.cfg["seeds"], "window": self.cfg["window"], "base_variant": ctx.base_variant,
             "filters": self.cfg["accel_filter"],
             "started": started, "machine": machine_info(), "versions": versions(), "executor": self.executor,
-            "code_version": self.code_version(), "stage_times": self.stage_times,
+            "code_version": cache_mod.code_version(), "stage_times": self.stage_times,
             "wall_s": time.perf_counter() - t_start, "units_total": len(records), "units_cached": self.n_cached,
             "units_failed": self.n_failed,
             "units_compute_s": float(sum(r.get("fit_s", 0.0) + r.get("predict_s", 0.0) for r in records)),
