@@ -6,15 +6,16 @@
   once, then marked failed.
 * ``ray``: units as Ray tasks (one CPU each, a GPU where training uses one) on an existing cluster (``ray_address``,
   e.g. ``"auto"``) or on a local Ray instance started for the run. The data a unit needs (the splits) is put into the
-  object store once; a task that dies is retried once by Ray (``max_retries=1``), then marked failed.
+  object store once; a task whose worker dies is resubmitted once by the driver, then marked failed.
 
 **Signals** (:func:`stop_on_signals`, around the whole run): SIGINT (Ctrl-C), SIGTERM (``kill``, systemd, SLURM, a
 container stop) and SIGHUP (the terminal closed) raise :class:`RunInterrupted` in the driver under every executor.
 The executor then stops its workers: the local pool's processes (``multiprocessing.active_children``, the public
-API) are terminated and, after a grace of :data:`STOP_GRACE_S`, killed; Ray's tasks are cancelled and a Ray
-instance started for the run is shut down. Finished units are already on disk (the driver writes each as it
-arrives), the run lock is released, and the command exits ``128 + signal`` (130, 143, 129) with one line saying how
-to resume. A repeated signal while stopping is ignored (stopping takes at most a few seconds), so it never hangs.
+API) are terminated and, after a grace of :data:`STOP_GRACE_S`, killed; a Ray instance started for the run is
+shut down (its workers with it), tasks on an existing cluster are cancelled. Finished units are already on disk
+(the driver writes each as it arrives), the run lock is released, and the command exits ``128 + signal`` (130, 143,
+129) with one line saying how to resume. A repeated signal while stopping is ignored (stopping takes at most a
+few seconds), so it never hangs.
 Pool workers ignore SIGINT and SIGHUP (a terminal sends them to the whole process group; the driver stops the
 workers itself) and die with the driver (``PR_SET_PDEATHSIG``), so even ``kill -9`` of the driver leaves none.
 
@@ -380,7 +381,12 @@ def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | Non
 
 
 def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None = None,
-            num_cpus: int | None = None) -> Results:
+            num_cpus: int | None = None, task: Callable[[UnitContext, object], dict] | None = None) -> Results:
+    """Units as Ray tasks. A task whose worker died is resubmitted once by the driver, then failed (Ray's own
+    ``max_retries`` is 0: its retry races with a cancel inside Ray's C++ core and aborts the driver, ray-project/ray
+    PR 54785). On an interrupt a Ray instance started for the run is shut down, which ends its workers; on an
+    existing cluster the tasks are force-cancelled and given :data:`STOP_GRACE_S` to settle before the driver
+    disconnects. ``task``: what a worker runs for a unit (default :func:`compute`)."""
     try:
         import ray
     except ImportError as exc:
@@ -393,9 +399,11 @@ def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None 
             ray.init(num_cpus=num_cpus or available_cpus(), include_dashboard=False, log_to_driver=False)
         started = True
         _STOP.install()  # ray.init replaces the SIGTERM handler with a sys.exit that dumps Ray's C++ stacks
+    owned = started and not address
     gpus = 1 if ctx.cfg["training"]["device"] == "cuda" else 0
-    remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=1)(_ray_task)
+    remote = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=0)(task or _ray_task)
     futs: dict = {}
+    tries: dict[int, int] = {}
     try:
         ref = ray.put(ctx)
         futs = {remote.remote(ref, units[i]): i for i in todo}
@@ -404,20 +412,31 @@ def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None 
             done, left = ray.wait(left, num_returns=1)
             i = futs[done[0]]
             try:
-                yield i, ray.get(done[0])
-            except (ray.exceptions.WorkerCrashedError, ray.exceptions.RayTaskError,
-                    ray.exceptions.TaskCancelledError) as exc:
-                yield i, died(units[i], f"ray task failed after its retry: {type(exc).__name__}",
-                              ctx.dataset.simulated)
+                rec = ray.get(done[0])
+            except ray.exceptions.WorkerCrashedError:
+                tries[i] = tries.get(i, 0) + 1
+                if tries[i] == 1:
+                    logger.warning(f"a Ray worker died; retrying {units[i].label()} once")
+                    again = remote.remote(ref, units[i])
+                    futs[again] = i
+                    left.append(again)
+                    continue
+                rec = died(units[i], "ray task failed after its retry: WorkerCrashedError", ctx.dataset.simulated)
+            except (ray.exceptions.RayTaskError, ray.exceptions.TaskCancelledError) as exc:
+                rec = died(units[i], f"ray task failed: {type(exc).__name__}", ctx.dataset.simulated)
+            yield i, rec
     except BaseException:
         t0 = time.perf_counter()
         with _signals_held():
-            for f in futs:
-                with contextlib.suppress(Exception):
-                    ray.cancel(f, force=True)
-            if started:
-                ray.shutdown()
+            if owned:
+                ray.shutdown()  # the instance is the run's own: shutting it down ends every worker
                 started = False
+            else:
+                for f in futs:
+                    with contextlib.suppress(Exception):
+                        ray.cancel(f, force=True)
+                with contextlib.suppress(Exception):
+                    ray.wait(list(futs), num_returns=len(futs), timeout=STOP_GRACE_S)
         logger.info(f"stopped the Ray tasks in {time.perf_counter() - t0:.1f} s")
         raise
     finally:

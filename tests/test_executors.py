@@ -74,3 +74,32 @@ def test_killed_worker_is_retried_once_then_failed(tmp_path, monkeypatch, logs) 
     assert by["persistence"]["status"] == "ok" and "pred" in by["persistence"]["_outputs"]  # scored by the driver
     assert by["arx_inc"]["status"] == "failed" and "died twice" in by["arx_inc"]["failure"]
     assert sum("retrying" in m for m in logs) >= 2
+
+
+@pytest.mark.slow
+def test_ray_worker_killed_is_resubmitted_once_then_failed(tmp_path) -> None:
+    """Under Ray the driver, not Ray (whose retry races with a cancel and aborts the driver), resubmits a unit whose
+    worker died, once: a unit killed once finishes, one killed every time is failed, the others are untouched."""
+    if not executors.ray_available():
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail("CI=true but ray is not installed (make setup installs the [ray] extra)")
+        pytest.skip("ray is not installed (optional extra: pip install -e '.[ray]')")
+    ctx, units = _ctx_and_units()
+    flag = tmp_path / "killed_once"
+    real = executors.compute
+
+    def flaky(c, unit):  # pickled by value into the Ray workers
+        if unit.predictor == "persistence" and unit.task == "forecast" and not flag.exists():
+            flag.write_text("x")
+            os.kill(os.getpid(), signal.SIGKILL)
+        if unit.predictor == "arx_inc":
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(c, unit)
+
+    out = dict(executors.run_ray(ctx, units, list(range(len(units))), num_cpus=2, task=flaky))
+    assert sorted(out) == list(range(len(units)))
+    by = {(units[i].task, units[i].predictor): rec for i, rec in out.items()}
+    assert flag.exists() and by[("forecast", "persistence")]["status"] == "ok"
+    assert by[("forecast", "arx_inc")]["status"] == "failed"
+    assert "failed after its retry" in by[("forecast", "arx_inc")]["failure"]
+    assert all(r["status"] == "ok" for k, r in by.items() if k[1] != "arx_inc")
