@@ -276,40 +276,39 @@ class Runner:
         from benchmark.stages import score as score_stage
         from benchmark.stages import summary as summary_stage
         from benchmark.stages import tabulate
+        from benchmark.stages.results import RunResults
         from reports.build import build
 
         t_start = time.perf_counter()
         started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
         self.out.mkdir(parents=True, exist_ok=True)
-        results: dict = {"dataset": self.dataset.describe()}
+        results = RunResults(dataset=self.dataset.describe())
         self.check_inputs()
         ctx = self.context()
-        summ = self.dataset.summary(self.cfg)
-        if summ:
-            results["dataset_summary"] = summ
+        results.dataset_summary = self.dataset.summary(self.cfg) or None
         design = None
         if self.cfg["excitation"]["enabled"]:
-            results["excitation"], design = self._stage("excitation", ident_stage.excitation_stage, ctx)
+            excitation = self._stage("excitation", ident_stage.excitation_stage, ctx)
+            results.excitation, design = excitation.entry, excitation.design
         if self.cfg["identification"]["enabled"]:
-            results["identification"] = self._stage("identification", ident_stage.identification_stage, ctx,
-                                                    design)
+            results.identification = self._stage("identification", ident_stage.identification_stage, ctx, design)
         units = enumerate_units(self.cfg, self.dataset)
         logger.info(f"{len(units)} units of work ({sum(u.group == 'main' for u in units)} for the main tables)")
         records = self._stage("predictors", self.run_units, units)
         records = self._stage("scoring", score_stage.score_records, ctx, units, records)
-        results["records"] = records
-        results["noise_floor"] = tabulate.noise_floors(ctx)
+        results.records = records
+        results.noise_floor = tabulate.noise_floors(ctx)
         # the earlier run's results.json stays until this run has every unit; the tables and the report are
         # rewritten from here on, so it goes now (never a stale result beside new tables) and comes back whole
         (self.out / "results.json").unlink(missing_ok=True)
-        self._stage("tables", tabulate.tables_stage, ctx, results)
+        results.tables = self._stage("tables", tabulate.tables_stage, ctx, records, results.noise_floor)
         if self.cfg["detection"]["enabled"]:
             from benchmark.stages import detection as detection_stage
 
-            results["detection"] = self._stage("detection", detection_stage.detection_stage, ctx, results)
-        results["traces"] = self._stage("traces", tabulate.traces_stage, ctx, records)
-        results["summary"] = summary_stage.write_summary(ctx, results)
-        results["run"] = {
+            results.detection = self._stage("detection", detection_stage.detection_stage, ctx, records)
+        results.traces = self._stage("traces", tabulate.traces_stage, ctx, records)
+        results.summary = summary_stage.write_summary(ctx, results.tables.aggregate, records, results.noise_floor)
+        results.run = {
             "profile": self.cfg["profile"], "dataset": self.cfg["dataset"], "simulated": self.simulated,
             "label": self.dataset.label, "config": self.cfg, "config_hash": config_mod.config_hash(self.cfg),
             "seeds": self.cfg["seeds"], "window": self.cfg["window"], "base_variant": ctx.base_variant,
@@ -320,17 +319,17 @@ class Runner:
             "units_failed": self.n_failed,
             "units_compute_s": float(sum(r.get("fit_s", 0.0) + r.get("predict_s", 0.0) for r in records)),
         }
-        atomic_write_json(self.out / "results.json", results)
+        atomic_write_json(self.out / "results.json", results.to_json())
         t0 = time.perf_counter()
         pdf = build(self.out)  # the PDF shows the stage times up to the report; results.json gets the report's too
         self.stage_times["report"] = time.perf_counter() - t0
-        results["run"]["stage_times"] = self.stage_times
-        results["run"]["wall_s"] = time.perf_counter() - t_start
-        atomic_write_json(self.out / "results.json", results)
+        results.run["stage_times"] = self.stage_times
+        results.run["wall_s"] = time.perf_counter() - t_start
+        atomic_write_json(self.out / "results.json", results.to_json())
         logger.info("\nwall time per stage:")
         for k, v in self.stage_times.items():
             logger.info(f"  {k:<16} {v:8.1f} s")
-        logger.info(f"  {'total':<16} {results['run']['wall_s']:8.1f} s")
+        logger.info(f"  {'total':<16} {results.run['wall_s']:8.1f} s")
         if self.n_failed:
             logger.warning(f"{self.n_failed} unit(s) FAILED (see the report's failure page); exit status 1")
         logger.info(f"report: {pdf}")

@@ -235,7 +235,7 @@ def test_stage_writes_tables_and_figures(runner, tmp_path):
         assert d["status"] == "ok", d.get("failure")
         recs.append({"group": "main", "split": "tiny", "task": task, "predictor": name, "seed": 0, "window": 16,
                      "noise_scale": 1.0, "status": "ok", "metrics": {"all": {"sum_mae": 1.0}}, "detection": d})
-    out = det.detection_stage(runner, {"records": recs})
+    out = det.detection_stage(runner, recs)
     json.dumps(out, allow_nan=False)
     assert out["label"].startswith("SIMULATED")
     assert {(t["split"], t["task"]) for t in out["tables"]} == {("tiny", "forecast"), ("tiny", "inverse_dynamics")}

@@ -2,7 +2,8 @@
 
 The :class:`~benchmark.experiment.Runner` orchestrates (lock, stage order, timing, ``results.json``, the report); the
 stages (:mod:`benchmark.stages`) receive this context, never the Runner, and exchange what they compute as return
-values (the excitation design goes to the identification stage as an argument, the records to the tables).
+values, typed in :mod:`benchmark.stages.results` (the excitation design goes to the identification stage as an
+argument, the scored records and noise floors to the tables, detection and summary stages).
 
 The context holds the configuration, the dataset plugin, the loaded splits (``{noise scale: {split: Split}}``) and
 their ids, where the run writes, how it logs, and whether it may resume. It is also what a unit takes to another

@@ -349,8 +349,9 @@ def ur10e_observer_detection(ctx) -> dict | None:
         return {"status": "failed", "failure": f"{type(exc).__name__}: {exc}", "label": ds.label}
 
 
-def detection_stage(ctx, results: dict) -> dict:
-    """Tables per split and task (predictors, observer, oracle), the UR10e push table; the results.json entry."""
+def detection_stage(ctx, records: list[dict]) -> dict:
+    """Tables per split and task (predictors, observer, oracle) from the scored ``records`` (their ``detection``
+    scores), the real-contact push table; the results.json entry (the report's detection pages)."""
     import pandas as pd
 
     cfg = ctx.cfg
@@ -359,7 +360,7 @@ def detection_stage(ctx, results: dict) -> dict:
     tdir = ctx.out / "tables"
     s0 = ctx.base_variant
     seed0 = cfg["seeds"][0]
-    recs = [r for r in results.get("records", []) if r.get("group") == "main" and r.get("seed") == seed0
+    recs = [r for r in records if r.get("group") == "main" and r.get("seed") == seed0
             and r.get("noise_scale") == s0 and r.get("window") == cfg["window"]]
     missing = [f"{r['split']}/{r['task']}/{r['predictor']}" for r in recs
                if "detection" not in r and r.get("status") != "failed"]

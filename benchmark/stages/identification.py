@@ -16,16 +16,17 @@ import numpy as np
 
 from benchmark.data.store import config_hash
 from benchmark.identify import VARIANTS  # noqa: F401 (re-exported; the one definition)
+from benchmark.stages.results import ExcitationResults
 from benchmark.store import atomic_write_json
 
 logger = logging.getLogger(__name__)
 
 
-def excitation_stage(ctx) -> tuple[dict, object]:
+def excitation_stage(ctx) -> ExcitationResults:
     """Optimise a Fourier excitation for the nominal model (CasADi + IPOPT); cached by its settings and code.
 
-    Returns ``(summary for the report, the design)``; the design (:class:`identification.excitation.
-    ExcitationResult`) goes to the identification stage."""
+    Returns the summary for the report and the design (:class:`identification.excitation.ExcitationResult`), which
+    goes to the identification stage."""
     from benchmark.cache import load_checked, save_checked
     from identification.excitation import ExcitationResult, optimise_excitation
 
@@ -48,10 +49,11 @@ def excitation_stage(ctx) -> tuple[dict, object]:
     t = np.linspace(0.0, res.period_s, 400)
     q, qd, qdd = res.sample(t)
     d = res.to_dict()
-    return {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist(), "cond": float(d["cond"]),
-            "cond_random": [float(c) for c in d.get("random_conds", [])], "cond_dense": float(d["cond_dense"]),
-            "limits_dense": d.get("limits_dense"), "harmonics": ex["harmonics"],
-            "criterion": ex["criterion"], "file": str(path.relative_to(ctx.out))}, res
+    entry = {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist(), "cond": float(d["cond"]),
+             "cond_random": [float(c) for c in d.get("random_conds", [])], "cond_dense": float(d["cond_dense"]),
+             "limits_dense": d.get("limits_dense"), "harmonics": ex["harmonics"],
+             "criterion": ex["criterion"], "file": str(path.relative_to(ctx.out))}
+    return ExcitationResults(entry=entry, design=res)
 
 
 def identification_stage(ctx, excitation=None) -> dict:

@@ -27,11 +27,13 @@ def _beats(a, b) -> bool:
     return a.sum_mae + max(a.sum_mae_std, 0.0) < b.sum_mae - max(b.sum_mae_std, 0.0)
 
 
-def write_summary(ctx, results: dict) -> list[str]:
+def write_summary(ctx, aggregate: list[dict], records: list[dict], noise_floor: dict) -> list[str]:
+    """The report's written comparison (paragraphs) from the tables stage's ``aggregate``, the unit ``records``
+    (failures, convergence) and the ``noise_floor``."""
     import pandas as pd
 
     cfg = ctx.cfg
-    agg = pd.DataFrame(results.get("aggregate", []))
+    agg = pd.DataFrame(aggregate)
     ref = ("; rows marked REAL CURA6 in the tables are the paper's published values on other data and are not "
            "compared on equal samples" if ctx.dataset.paper_reference else "")
     paras = [f"All figures are from {ctx.dataset.label}{ref}. Rankings below are stated only "
@@ -41,7 +43,7 @@ def write_summary(ctx, results: dict) -> list[str]:
         return paras
     if "status" not in agg:
         agg["status"] = "ok"
-    failed = [r for r in results.get("records", []) if r.get("status") == "failed"]
+    failed = [r for r in records if r.get("status") == "failed"]
     if failed:
         paras.append(f"{len(failed)} unit(s) FAILED and are not results: "
                      + "; ".join(f"{r['predictor']} ({r['split']}, {r['task']}, seed {r['seed']}): {r.get('failure')}"
@@ -102,7 +104,7 @@ def write_summary(ctx, results: dict) -> list[str]:
     ns = cfg["noise_sweep"]
     if ns["enabled"] and len(ctx.dataset.variants(cfg)) > 1:
         sums: dict[str, dict[float, list[float]]] = {}
-        for r in results["records"]:
+        for r in records:
             if (r["split"] == ns["split"] and r["task"] == ns["task"] and r["window"] == cfg["window"]
                     and r["seed"] in ns["seeds"] and r["predictor"] in ns["predictors"] and r.get("metrics")
                     and r.get("status", "ok") == "ok"):
@@ -120,7 +122,7 @@ def write_summary(ctx, results: dict) -> list[str]:
             paras.append(f"Noise sweep ({ns['split']}, {ns['task']}, seeds {ns['seeds']}, converged units only; "
                          "persistence " + ", ".join(f"x{s:g}: {v:.2f} Nm" for s, v in sorted(per.items())) + "): "
                          + "; ".join(parts) + ".")
-    for key, nf in results.get("noise_floor", {}).items():
+    for key, nf in noise_floor.items():
         if key.endswith(f"@{float(cfg['twin']['noise_scale']):g}"):
             paras.append(f"Noise floor {key.split('@')[0]}: MAE of measured vs noise-free torque "
                          f"{nf['sum_mae']:.2f} Nm (sum over joints); no predictor of the measured torque can be "

@@ -9,6 +9,7 @@ import numpy as np
 from benchmark import metrics as metrics_mod
 from benchmark import tables as tables_mod
 from benchmark.data.windows import INFORMATION, is_forecast
+from benchmark.stages.results import TableResults
 from benchmark.stages.windows import max_window
 
 
@@ -61,7 +62,10 @@ def first_table_split(tables: dict, unit_split: str) -> str:
     return next((n for n, t in tables.items() if unit_split in t["unit_splits"]), unit_split)
 
 
-def tables_stage(ctx, results: dict) -> None:
+def tables_stage(ctx, records: list[dict], noise_floor: dict) -> TableResults:
+    """The paper's tables (one per split and task; moving / resting subsets), ``aggregate.csv``, the comparison with
+    the reference results, and what the report's sweep and trace figures show, from the scored ``records`` (the
+    main ones, :func:`main_records`) and the ``noise_floor`` of :func:`noise_floors`."""
     cfg = ctx.cfg
     tdir = ctx.out / "tables"
     if tdir.exists():  # tables of an earlier run (maybe another configuration) never stand beside this run's
@@ -70,15 +74,12 @@ def tables_stage(ctx, results: dict) -> None:
     info = split_info(ctx.splits[s0])
     part_names = {u: [p for p, i in info.items() if i["split"] == u] for u in ctx.splits[s0]}
     parts = {u: ps for u, ps in part_names.items() if ctx.splits[s0][u].test_parts}
-    main = tables_mod.expand_failed_parts(tables_mod.expand_parts(main_records(ctx, results["records"])), parts)
+    main = tables_mod.expand_failed_parts(tables_mod.expand_parts(main_records(ctx, records)), parts)
     by_fold = tables_mod.aggregate(main)
     agg = tables_mod.fold_aggregate(by_fold)
-    results["aggregate"] = agg.to_dict(orient="records")
-    results["aggregate_by_fold"] = by_fold.to_dict(orient="records")
     agg.to_csv(ctx.out / "aggregate.csv", index=False)
     by_fold.to_csv(ctx.out / "aggregate_by_fold.csv", index=False)
     tables = table_splits(info)
-    results["splits_info"] = tables
     tabs = []
     label = ctx.dataset.label
     split_names = list(tables)
@@ -88,7 +89,7 @@ def tables_stage(ctx, results: dict) -> None:
         how = ti["val_label"] + (f"; mean over {ti['n_folds']} rotating test folds of whole runs"
                                  if ti["n_folds"] else "")
         for task in cfg["tasks"]:
-            nf = results["noise_floor"].get(f"{split}@{s0:g}")
+            nf = noise_floor.get(f"{split}@{s0:g}")
             filt = cfg["accel_filter"][task]
             df = tables_mod.paper_table(agg, split, task, cfg["window"], s0, noise_floor=nf,
                                         with_paper=ctx.dataset.paper_reference and task == "forecast",
@@ -111,13 +112,11 @@ def tables_stage(ctx, results: dict) -> None:
             tabs.append({"csv": str(stem.with_suffix(".csv").relative_to(ctx.out)), "caption": caption,
                          "split": split, "task": task, "information": INFORMATION[task],
                          "regime": ti["regime"], "val_mode": ti["val_mode"], "n_folds": ti["n_folds"]})
-    results["tables"] = tabs
     #: the dataset's own split titles (table number, title), for report headings that never cut a title
-    results["split_titles"] = {s: dict(zip(("table", "title"), ctx.dataset.split_title(s))) for s in split_names}
+    split_titles = {s: dict(zip(("table", "title"), ctx.dataset.split_title(s))) for s in split_names}
     from benchmark import compare as compare_mod
 
-    cmp = compare_mod.run_comparison(results["dataset"], agg, tables, cfg, ctx.base_variant)
-    results["compare"] = cmp
+    cmp = compare_mod.run_comparison(ctx.dataset.describe(), agg, tables, cfg, ctx.base_variant)
     compare_mod.write(cmp, ctx.out / "comparison")
     sweeps = []
     default = first_table_split(tables, ctx.dataset.default_split(cfg))
@@ -129,9 +128,11 @@ def tables_stage(ctx, results: dict) -> None:
                        first_table_split(tables, sw["split"]) if sw["split"] in ctx.splits[s0] else default,
                        "task": sw["task"], "predictors": sw["predictors"], "seeds": sw["seeds"],
                        "window": cfg["window"], "noise_scale": s0})
-    results["sweeps"] = sweeps
-    results["comparisons"] = [{"split": s, "task": t, "predictors": cfg["traces"]["predictors"]}
-                              for s in split_names for t in cfg["tasks"]]
+    comparisons = [{"split": s, "task": t, "predictors": cfg["traces"]["predictors"]}
+                   for s in split_names for t in cfg["tasks"]]
+    return TableResults(aggregate=agg.to_dict(orient="records"), aggregate_by_fold=by_fold.to_dict(orient="records"),
+                        splits_info=tables, tables=tabs, split_titles=split_titles, compare=cmp, sweeps=sweeps,
+                        comparisons=comparisons)
 
 
 def traces_stage(ctx, records: list[dict]) -> list[dict]:
