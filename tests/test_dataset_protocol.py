@@ -113,3 +113,18 @@ def test_plugins_import_no_stage_the_run_or_the_report() -> None:
             for mod in names:
                 assert not mod.startswith(("benchmark.stages", "benchmark.experiment", "benchmark.executors",
                                            "reports")), f"{path.name}:{node.lineno} imports {mod}"
+
+
+@pytest.mark.parametrize("cls", [*REGISTRY.values(), FolderDataset], ids=lambda c: c.__name__)
+def test_a_dataset_settings_section_is_typed_with_defaults(cls) -> None:
+    """A plugin's ``config_section`` names a typed section of the settings (its own pydantic model, with every key's
+    default and description), never an untyped dict."""
+    from benchmark import settings
+
+    if cls.config_section is None:
+        return
+    field = settings.Settings.model_fields[cls.config_section]
+    assert isinstance(field.annotation, type) and issubclass(field.annotation, settings.Section), field
+    section = field.annotation.model_fields
+    assert section and all(f.description for f in section.values())
+    assert set(settings.defaults()[cls.config_section]) == set(section)
