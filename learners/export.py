@@ -107,6 +107,9 @@ class NumpyTCN:
     """A fitted TCN / CNN-TCN / optimised-input CNN-TCN predictor as NumPy float32, one window at a time."""
 
     def __init__(self, predictor: NetworkPredictor) -> None:
+        if not isinstance(predictor, NetworkPredictor):
+            raise ValueError(f"{type(predictor).__name__} is not one network (the hybrid adds its identified "
+                             f"model's torque); NumPy export not supported")
         predictor._check_fitted()
         module = predictor.module_
         self.window = predictor.window_

@@ -17,7 +17,8 @@
 * Progress bar (tqdm, stderr): epoch, train/validation loss, learning rate, elapsed time.
 
 Targets: ``target="absolute"`` learns ``tau(t+1)``; ``target="increment"`` (forecast task only) learns
-``tau(t+1) - tau(t)`` and ``predict`` adds ``tau(t)`` back. Subclasses may add a model-based offset (the hybrid).
+``tau(t+1) - tau(t)`` and ``predict`` adds ``tau(t)`` back. The hybrid (:class:`learners.physics.HybridPredictor`)
+is a composition: a CNN-TCN of this module trained on the residual of an identified model.
 """
 
 from __future__ import annotations
@@ -432,9 +433,6 @@ class NetworkPredictor(Predictor):
             return np.asarray(ws.tau_last, dtype=np.float64)
         return np.zeros(ws.y.shape, dtype=np.float64)
 
-    def _fit_offset_model(self, train: WindowSet) -> None:
-        """Hook for predictors whose offset is itself fitted (the hybrid)."""
-
     def _training(self) -> Training:
         tr = self.training
         if not isinstance(tr, Training):
@@ -498,7 +496,6 @@ class NetworkPredictor(Predictor):
         self.n_joints_ = train.n_joints
         self.window_ = int(train.x.shape[1])
         self.n_features_ = int(train.x.shape[2])
-        self._fit_offset_model(train)
         off = self._offset(train)
         target = np.asarray(train.y, dtype=np.float64) - off
         self.x_scaler_ = Standardizer.fit_windows(train.x, idx_train)
