@@ -23,7 +23,7 @@ import numpy as np
 
 from learners.base import Predictor
 from learners.linear import DEFAULT_ALPHAS, solve_ridge
-from learners.train import Standardizer
+from learners.scaling import Standardizer
 from learners.windows import WindowSet
 
 TARGETS = ("absolute", "increment")

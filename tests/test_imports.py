@@ -1,6 +1,7 @@
 """Data flows one way, statically: no import cycle between the project's modules (function-level imports
 included), ``identification`` imports nothing of ``benchmark``/``learners``/``reports``, ``learners`` nothing of
-``benchmark``/``reports``. Read with :mod:`ast` from the source, nothing is imported."""
+``benchmark``/``reports``. Read with :mod:`ast` from the source, nothing is imported; the last test imports the
+linear predictors and the config in a fresh interpreter and finds no torch there."""
 
 from __future__ import annotations
 
@@ -147,3 +148,16 @@ def test_lower_layers_import_nothing_of_later_ones(package: str) -> None:
     bad = [f"{m} imports {o} ({modules()[m].relative_to(REPO)}:{line})" for m, out in sorted(graph().items())
            if m.split(".")[0] == package for o, line in sorted(out.items()) if o.split(".")[0] in FORBIDDEN[package]]
     assert not bad, "\n".join(bad)
+
+
+def test_the_linear_predictors_and_the_config_need_no_torch() -> None:
+    """ARX, persistence, the ridge solver, the config and the dataset plugins run without importing torch (a
+    fresh interpreter, so nothing another test imported counts)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, learners.arx, learners.persistence, learners.linear, learners.scaling, benchmark.config, "
+            "benchmark.datasets; print(sorted(m for m in sys.modules if m == 'torch' or m.startswith('torch.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=REPO)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr
