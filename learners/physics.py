@@ -186,14 +186,11 @@ class HybridPredictor(Predictor):
     # --- parts ---------------------------------------------------------------------------------------------------
     def _physics(self) -> ClassicalPredictor:
         cls = ClassicalPersistencePredictor if self.target == "increment" else ClassicalPredictor
-        return cls(method=self.method, friction=self.friction, robot=self.robot,
-                   identify_kwargs=self.identify_kwargs, max_samples=self.max_samples, seed=self.seed)
+        return cls(**{k: getattr(self, k) for k in cls._param_names()})
 
     def _net(self) -> CNNTCNPredictor:
-        net = CNNTCNPredictor(conv_channels=self.conv_channels, conv_kernel=self.conv_kernel,
-                              channels=self.channels, kernel_size=self.kernel_size, dilations=self.dilations,
-                              dropout=self.dropout, target="absolute", inputs=self.inputs,
-                              linear_skip=self.linear_skip, fast=self.fast, seed=self.seed, training=self.training)
+        params = {k: getattr(self, k) for k in CNNTCNPredictor._param_names()}
+        net = CNNTCNPredictor(**{**params, "target": "absolute"})  # the physics part carries the increment
         net.name = self.name
         return net
 
