@@ -382,7 +382,8 @@ def run_local(ctx: UnitContext, units: list, todo: list[int], workers: int | Non
 
 def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None = None,
             num_cpus: int | None = None, task: Callable[[UnitContext, object], dict] | None = None) -> Results:
-    """Units as Ray tasks. A task whose worker died is resubmitted once by the driver, then failed (Ray's own
+    """Units as Ray tasks. A task whose worker or node died (killed, out of memory) is resubmitted once by the
+    driver, then failed; an exception inside a task fails its unit at once (Ray's own
     ``max_retries`` is 0: its retry races with a cancel inside Ray's C++ core and aborts the driver, ray-project/ray
     PR 54785). On an interrupt a Ray instance started for the run is shut down, which ends its workers; on an
     existing cluster the tasks are force-cancelled and given :data:`STOP_GRACE_S` to settle before the driver
@@ -413,17 +414,18 @@ def run_ray(ctx: UnitContext, units: list, todo: list[int], address: str | None 
             i = futs[done[0]]
             try:
                 rec = ray.get(done[0])
-            except ray.exceptions.WorkerCrashedError:
+            except (ray.exceptions.RayTaskError, ray.exceptions.TaskCancelledError) as exc:
+                rec = died(units[i], f"ray task failed: {type(exc).__name__}", ctx.dataset.simulated)
+            except ray.exceptions.RayError as exc:  # its worker or node died (killed, out of memory): once more
                 tries[i] = tries.get(i, 0) + 1
                 if tries[i] == 1:
-                    logger.warning(f"a Ray worker died; retrying {units[i].label()} once")
+                    logger.warning(f"a Ray task died ({type(exc).__name__}); retrying {units[i].label()} once")
                     again = remote.remote(ref, units[i])
                     futs[again] = i
                     left.append(again)
                     continue
-                rec = died(units[i], "ray task failed after its retry: WorkerCrashedError", ctx.dataset.simulated)
-            except (ray.exceptions.RayTaskError, ray.exceptions.TaskCancelledError) as exc:
-                rec = died(units[i], f"ray task failed: {type(exc).__name__}", ctx.dataset.simulated)
+                rec = died(units[i], f"ray task failed after its retry: {type(exc).__name__}",
+                           ctx.dataset.simulated)
             yield i, rec
     except BaseException:
         t0 = time.perf_counter()

@@ -79,27 +79,35 @@ def test_killed_worker_is_retried_once_then_failed(tmp_path, monkeypatch, logs) 
 @pytest.mark.slow
 def test_ray_worker_killed_is_resubmitted_once_then_failed(tmp_path) -> None:
     """Under Ray the driver, not Ray (whose retry races with a cancel and aborts the driver), resubmits a unit whose
-    worker died, once: a unit killed once finishes, one killed every time is failed, the others are untouched."""
+    worker died, once: a unit killed once finishes, one killed every time is failed; an exception raised in a task
+    fails its unit without a retry."""
+    from dataclasses import replace
+
     if not executors.ray_available():
         if os.environ.get("CI", "").lower() == "true":
             pytest.fail("CI=true but ray is not installed (make setup installs the [ray] extra)")
         pytest.skip("ray is not installed (optional extra: pip install -e '.[ray]')")
     ctx, units = _ctx_and_units()
-    flag = tmp_path / "killed_once"
+    persistence = next(u for u in units if u.predictor == "persistence")
+    units = [persistence, next(u for u in units if u.predictor == "arx_inc"), replace(persistence, seed=7)]
+    killed, raised = tmp_path / "killed_once", tmp_path / "raised"
     real = executors.compute
 
     def flaky(c, unit):  # pickled by value into the Ray workers
-        if unit.predictor == "persistence" and unit.task == "forecast" and not flag.exists():
-            flag.write_text("x")
+        if unit.predictor == "persistence" and unit.seed == 0 and not killed.exists():
+            killed.write_text("x")
             os.kill(os.getpid(), signal.SIGKILL)
         if unit.predictor == "arx_inc":
             os.kill(os.getpid(), signal.SIGKILL)
+        if unit.seed == 7:
+            with open(raised, "a") as fh:
+                fh.write("x")
+            raise RuntimeError("a bug outside the unit's own error handling")
         return real(c, unit)
 
     out = dict(executors.run_ray(ctx, units, list(range(len(units))), num_cpus=2, task=flaky))
-    assert sorted(out) == list(range(len(units)))
-    by = {(units[i].task, units[i].predictor): rec for i, rec in out.items()}
-    assert flag.exists() and by[("forecast", "persistence")]["status"] == "ok"
-    assert by[("forecast", "arx_inc")]["status"] == "failed"
-    assert "failed after its retry" in by[("forecast", "arx_inc")]["failure"]
-    assert all(r["status"] == "ok" for k, r in by.items() if k[1] != "arx_inc")
+    assert sorted(out) == [0, 1, 2]
+    assert killed.exists() and out[0]["status"] == "ok" and "pred" in out[0]["_outputs"]
+    assert out[1]["status"] == "failed" and "failed after its retry: WorkerCrashedError" in out[1]["failure"]
+    assert out[2]["status"] == "failed" and "RayTaskError" in out[2]["failure"]
+    assert raised.read_text() == "x"  # run once: an exception in a task is not retried
