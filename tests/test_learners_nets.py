@@ -333,7 +333,8 @@ def gravity_windows(b: int = 400, w: int = 6, seed: int = 0) -> WindowSet:
 
 
 def test_trig_input_appends_sin_and_cos_of_the_raw_angles() -> None:
-    from learners.train import Standardizer, TrigInput, to_channels_first
+    from learners.scaling import Standardizer
+    from learners.train import TrigInput, to_channels_first
 
     ws = gravity_windows(8)
     sc = Standardizer.fit_windows(ws.x)
