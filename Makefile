@@ -40,7 +40,7 @@ ur10e: $(STAMP)
 	$(BIN)/python -m benchmark ur10e
 
 profiles-readme: $(STAMP)
-	$(BIN)/python -m benchmark.settings --readme > benchmark/profiles/README.md
+	$(BIN)/python -m benchmark.config_schema --readme > benchmark/profiles/README.md
 
 clean:
 	rm -rf reports/out .cache

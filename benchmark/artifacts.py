@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.store import atomic_write_bytes
+from identification.files import atomic_write_bytes
 
 #: the arrays of a unit's test windows, stored for every unit that is a result
 UNIT_ARRAYS = ("pred", "y", "moving", "clip_id")

@@ -21,7 +21,8 @@ import time
 from functools import cache
 from pathlib import Path
 
-from benchmark.store import REPO_ROOT, atomic_write_text
+from benchmark.paths import REPO_ROOT
+from identification.files import atomic_write_text
 
 logger = logging.getLogger(__name__)
 
@@ -29,9 +30,9 @@ FORMAT = "torquebench-record-v1"
 
 
 def _canonical(obj) -> str:
-    from benchmark.store import _json_default
+    from identification.files import json_default
 
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=json_default)
 
 
 def checksum(obj) -> str:

@@ -256,7 +256,7 @@ def to_markdown(result: dict) -> str:
 
 def write(result: dict, stem: Path) -> list[Path]:
     """``stem``.csv and ``stem``.md, atomically."""
-    from benchmark.store import atomic_write_text
+    from identification.files import atomic_write_text
 
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""Benchmark configuration: the defaults of :mod:`benchmark.settings` (the ``paper`` profile's values), then a
+"""Benchmark configuration: the defaults of :mod:`benchmark.config_schema` (the ``paper`` profile's values), then a
 profile (JSON files in ``benchmark/profiles/``: ``quick``, ``extended``, ...), user files and ``--set key=value``
 overrides. Every key is documented in ``benchmark/profiles/README.md`` (generated from the settings models); unknown
 keys are rejected with a message that names the key, where it came from, and the valid keys at that level; every
@@ -15,12 +15,12 @@ import re
 from pathlib import Path
 from typing import Any
 
-from benchmark import settings
+from benchmark import config_schema as settings
+from benchmark.config_schema import FREE_FORM  # noqa: F401 (objects merged whole; their keys are another schema's)
 from benchmark.errors import ConfigError  # noqa: F401 (the one definition, re-exported)
-from benchmark.settings import FREE_FORM  # noqa: F401 (objects merged whole; their keys are another schema's)
 
 PROFILE_DIR = Path(__file__).resolve().parent / "profiles"
-#: the profile whose values are the defaults (:func:`benchmark.settings.defaults`)
+#: the profile whose values are the defaults (:func:`benchmark.config_schema.defaults`)
 SCHEMA_PROFILE = "paper"
 
 
@@ -39,7 +39,7 @@ def profiles() -> list[str]:
 
 
 def schema() -> dict:
-    """The complete default configuration (every key; :func:`benchmark.settings.defaults`, a fresh copy)."""
+    """The complete default configuration (every key; :func:`benchmark.config_schema.defaults`, a fresh copy)."""
     return settings.defaults()
 
 
@@ -144,7 +144,7 @@ def _list(key: str, v: Any, allowed: list[str] | tuple[str, ...] | None = None, 
 
 def validate(cfg: dict) -> None:
     """Every value of the configuration, before any stage runs: types, ranges and names of each key
-    (:func:`benchmark.settings.check`), then what depends on other keys: predictors that support their task,
+    (:func:`benchmark.config_schema.check`), then what depends on other keys: predictors that support their task,
     predictor options against the predictor's own parameters, the sweeps that are enabled, the split names and the
     dataset's own checks. Raises :class:`ConfigError` naming the key, the value and what is allowed."""
     from benchmark import datasets

@@ -44,7 +44,8 @@ from benchmark import cache as cache_mod
 from benchmark import config as config_mod
 from benchmark.data.schema import BadInputError
 from benchmark.executors import EXECUTORS
-from benchmark.store import REPO_ROOT, atomic_write_json
+from benchmark.paths import REPO_ROOT
+from identification.files import atomic_write_json
 from learners.training import DEVICES
 
 logger = logging.getLogger(__name__)
@@ -405,14 +406,14 @@ def cli_main(argv: list[str] | None = None) -> int:
         ds = datasets.get(cfg["dataset"])
         out = DEFAULT_OUT if ds.default_output else DEFAULT_OUT / (
             cfg["dataset"] if cfg["dataset"] in datasets.names() else Path(cfg["dataset"]).name)
-    from benchmark import run_options
+    from benchmark import cli_checks
 
     try:  # options config validation cannot see: before any stage, before the lock
-        run_options.check_writable_dir(out, "--out")
-        run_options.check_device(cfg["training"]["device"])
+        cli_checks.check_writable_dir(out, "--out")
+        cli_checks.check_device(cfg["training"]["device"])
         if cfg["executor"] == "ray":
-            run_options.check_ray(cfg["ray"]["address"])
-        workers = run_options.check_workers(args.workers, cfg["executor"], cfg["ray"]["address"])
+            cli_checks.check_ray(cfg["ray"]["address"])
+        workers = cli_checks.check_workers(args.workers, cfg["executor"], cfg["ray"]["address"])
     except config_mod.ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

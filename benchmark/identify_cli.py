@@ -32,8 +32,8 @@ Every bad input (missing or unreadable file, wrong columns, bad values, a URDF t
 gain count, a cut-off past Nyquist, too few samples) is one line ``error: ...`` naming the file and field, exit
 status 2; never a traceback.
 
-The core lives in :mod:`benchmark.identify` (shared with ``identify-ur10e`` and every dataset's identification
-stage).
+The core lives in :mod:`benchmark.clip_identification` (shared with ``identify-ur10e`` and every dataset's
+identification stage).
 """
 
 from __future__ import annotations
@@ -48,9 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.data.preprocess import FILTERS
-from benchmark.data.schema import Clip
-from benchmark.identify import (
+from benchmark.clip_identification import (
     METHODS,
     IdentifyError,
     format_report,
@@ -60,6 +58,8 @@ from benchmark.identify import (
     samples_of,
     variants_of,
 )
+from benchmark.data.preprocess import FILTERS
+from benchmark.data.schema import Clip
 
 
 # --- the command --------------------------------------------------------------------------------------------------
@@ -190,7 +190,7 @@ def cli_main(argv: list[str] | None = None) -> int:
 
     configure_logging()
     args = build_parser().parse_args(argv)
-    from benchmark.run_options import check_writable_file
+    from benchmark.cli_checks import check_writable_file
 
     try:  # output paths checked before any work (a missing or read-only folder)
         for opt in ("out", "json"):

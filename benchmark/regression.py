@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.store import REPO_ROOT, atomic_write_json
+from benchmark.paths import REPO_ROOT
+from identification.files import atomic_write_json
 
 logger = logging.getLogger(__name__)
 

@@ -621,7 +621,7 @@ def to_latex(df: pd.DataFrame, caption: str) -> str:
 
 def write_table(df: pd.DataFrame, stem: Path, caption: str) -> list[Path]:
     """Write ``stem``.csv/.md/.tex atomically (the footnotes of :func:`table_notes` join the caption); return paths."""
-    from benchmark.store import atomic_write_text
+    from identification.files import atomic_write_text
 
     stem.parent.mkdir(parents=True, exist_ok=True)
     full = caption_with_notes(caption, df)

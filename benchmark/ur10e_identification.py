@@ -1,7 +1,7 @@
 """UR10e identification chain on the real data (MEASURED, not simulated): identify, validate, payload.
 
 ``python -m benchmark identify-ur10e [--root DIR] [--gains all|drvGains|controller] [--filter zero_phase|causal]
-[--json PATH] [--urdf PATH] [--no-payload]`` is the ``identify`` core (:mod:`benchmark.identify`: the prior
+[--json PATH] [--urdf PATH] [--no-payload]`` is the ``identify`` core (:mod:`benchmark.clip_identification`: the prior
 row, per-joint RMSE and NRMS, the relative error) on the files below, plus the payload; :func:`run` is the same chain
 for the UR10e dataset plugin's identification stage.
 
@@ -41,10 +41,10 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.clip_identification import VARIANTS
 from benchmark.data.preprocess import FILTERS
 from benchmark.data.schema import Clip
 from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of, require_root
-from benchmark.identify import VARIANTS
 from identification.payload import identify_payload
 from identification.urdf import from_urdf
 
@@ -73,8 +73,8 @@ def load_clips(paths: list[Path], gains: np.ndarray) -> list[Clip]:
 
 def load_samples(paths: list[Path], gains: np.ndarray, filter: str = "zero_phase"):
     """The recordings' samples, acceleration per file (``filter`` Butterworth at 2 Hz + difference), concatenated
-    (:class:`benchmark.identify.Samples`)."""
-    from benchmark.identify import samples_of
+    (:class:`benchmark.clip_identification.Samples`)."""
+    from benchmark.clip_identification import samples_of
 
     return samples_of(load_clips(paths, gains), filter, references=False)
 
@@ -89,10 +89,10 @@ def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_p
         variants: tuple[tuple[str, str, str], ...] = VARIANTS, files: list[Path] | None = None,
         payload: bool = True, payload_crosscheck: bool = True) -> dict:
     """The whole chain on the UR10e files with one gain set: the ``identify`` core
-    (:func:`benchmark.identify.identify_samples`: prior row, every variant, the vendor's ``tau_des``, all and
+    (:func:`benchmark.clip_identification.identify_samples`: prior row, every variant, the vendor's ``tau_des``, all and
     moving samples) on the unloaded runs (or ``files``) against the point-to-point run, then the payload estimates
     with each gain set. Returns that result (``"_models"``: the identified models) and prints through ``log``."""
-    from benchmark.identify import format_report, identify_samples, samples_of
+    from benchmark.clip_identification import format_report, identify_samples, samples_of
 
     root = require_root(root if root else default_root())
     g = GAIN_SETS[gains]
@@ -145,7 +145,7 @@ def cli_main(argv: list[str] | None = None) -> int:
     from benchmark.logs import configure_logging
 
     configure_logging()
-    from benchmark.identify import jsonable
+    from benchmark.clip_identification import jsonable
 
     ap = argparse.ArgumentParser(prog="python -m benchmark identify-ur10e", description=__doc__.split("\n")[0])
     ap.add_argument("--root", default=None,

@@ -47,10 +47,10 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 def atomic_write_json(path: str | os.PathLike, obj: object) -> Path:
     """Write ``obj`` as JSON (``indent=1``, sorted keys, a final newline; numpy arrays and scalars as lists and
     numbers) to ``path`` atomically; returns the path."""
-    return atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True, default=_json_default) + "\n")
+    return atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True, default=json_default) + "\n")
 
 
-def _json_default(o: object):
+def json_default(o: object):
     """JSON form of numpy arrays and scalars; ``TypeError`` naming the type of anything else."""
     import numpy as np
 

@@ -43,7 +43,7 @@ per step, and on the UR10e, whose Coulomb friction is of the order of the joints
 training long before a small start got there (sum of MAE 56 Nm against 18 Nm from the data start, fold 1 of
 ``excitation_iid``, inverse dynamics).
 
-Training is the project's loop (:func:`learners.train.train_module`: Adam, early stopping, learning curve, the one
+Training is the project's loop (:func:`learners.trainer.train_module`: Adam, early stopping, learning curve, the one
 convergence criterion of :mod:`learners.convergence`) on a tensor ``(B, 3 n)`` of last rows; ``training_`` holds its
 record as for every network. The targets are whatever ``y`` the windows carry, so the model also fits a residual
 (an identified model's error) when a composition hands it one.
@@ -59,7 +59,7 @@ from torch import nn
 
 from learners.base import Predictor
 from learners.convergence import TrainingFailed
-from learners.train import DEFAULT_TRAINING, resolve_device, train_module
+from learners.trainer import DEFAULT_TRAINING, resolve_device, train_module
 from learners.training import Training, fit_scope
 
 #: offset added to the softplus of ``L``'s diagonal (units of the scaled ``L``): a floor on its diagonal

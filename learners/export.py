@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from learners.tcn import JointwiseTCNNet, TCNNet
-from learners.train import NetworkPredictor, SkipNet, TrigInput
+from learners.trainer import NetworkPredictor, SkipNet, TrigInput
 
 
 class _NumpyConv:

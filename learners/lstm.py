@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from learners.tcn import CausalConv1d
-from learners.train import DEFAULT_TRAINING, NetworkPredictor
+from learners.trainer import DEFAULT_TRAINING, NetworkPredictor
 from learners.training import Training
 
 

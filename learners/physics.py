@@ -37,7 +37,7 @@ import numpy as np
 
 from learners.base import Predictor
 from learners.tcn import CNNTCNPredictor
-from learners.train import DEFAULT_TRAINING, TARGETS
+from learners.trainer import DEFAULT_TRAINING, TARGETS
 from learners.training import Training
 from learners.windows import FORECAST_TASKS, WindowSet, is_forecast, kinematics_rows
 

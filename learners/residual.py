@@ -28,7 +28,7 @@ import numpy as np
 from learners import io
 from learners.base import Predictor
 from learners.physics import ClassicalPredictor, _tail, fit_shrinkage, physics_of
-from learners.train import DEFAULT_TRAINING
+from learners.trainer import DEFAULT_TRAINING
 from learners.training import Training
 from learners.windows import WindowSet, is_forecast
 

@@ -43,7 +43,7 @@ SLICE_TARGETS = 128
 def receptive_field(module: nn.Module) -> int | None:
     """Input steps one output depends on, for a causal convolutional network (through a skip wrapper); None
     for networks without a finite one (recurrent) or without a sequence evaluation."""
-    module = getattr(module, "inner", module)  # through an input feature map (learners.train.TrigInput)
+    module = getattr(module, "inner", module)  # through an input feature map (learners.trainer.TrigInput)
     net = getattr(module, "net", module)
     rf = getattr(net, "receptive_field", None)
     if rf is None or not hasattr(net, "forward_sequence"):
@@ -98,7 +98,7 @@ def make_slices(ws: WindowSet, x_scaler, target_std: np.ndarray, keep: np.ndarra
                 targets: int = SLICE_TARGETS) -> Slices:
     """Cut the runs of ``ws`` into slices of ``targets`` targets each (plus ``W - 1`` context steps).
 
-    ``x_scaler``: the input :class:`~learners.train.Standardizer`; ``target_std``: (B, n) standardised targets of
+    ``x_scaler``: the input :class:`~learners.trainer.Standardizer`; ``target_std``: (B, n) standardised targets of
     every window of ``ws``; ``keep``: indices of the windows whose targets count (None: all)."""
     w = int(ws.x.shape[1])
     f = int(ws.x.shape[2])

@@ -35,8 +35,8 @@ samples have been seen there is no full window and ``step`` returns NaN (``ready
 
 Folded into the network runtimes, so that ``step`` returns torques [Nm] equal to the batch ``predict``: the input
 standardisation (into the first layer's and the skip path's weights, with per-tap constants so that zero padding
-stays zero in standardised units), ``sin q, cos q`` of :class:`~learners.train.TrigInput` (computed per sample),
-the linear skip path of :class:`~learners.train.SkipNet` (one product over the window ring, merged with the front
+stays zero in standardised units), ``sin q, cos q`` of :class:`~learners.trainer.TrigInput` (computed per sample),
+the linear skip path of :class:`~learners.trainer.SkipNet` (one product over the window ring, merged with the front
 conv where there is one) and its gate, the target scaling (``y_std``), and the increment target's ``tau(t)``
 (added from the sample, with ``y_mean``, in float64).
 
@@ -156,7 +156,7 @@ class _Spec:
 
     def __init__(self, predictor: Any) -> None:
         from learners.tcn import JointwiseTCNNet, TCNNet
-        from learners.train import NetworkPredictor, SkipNet, TrigInput
+        from learners.trainer import NetworkPredictor, SkipNet, TrigInput
 
         if not isinstance(predictor, NetworkPredictor):
             raise ValueError(f"{type(predictor).__name__} is not one network predictor")

@@ -29,7 +29,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from learners.train import DEFAULT_TRAINING, NetworkPredictor
+from learners.trainer import DEFAULT_TRAINING, NetworkPredictor
 from learners.training import Training
 
 
@@ -187,7 +187,7 @@ class TCNPredictor(NetworkPredictor):
     """TCN: causal dilated residual blocks (kernel 3, dilations 1,2,4,8, dropout 0.2, ReLU), Linear to n torques.
 
     ``channels``: width of every block. ``target``, ``linear_skip``, ``fast``, ``seed``, ``training``: see
-    :class:`learners.train.NetworkPredictor`.
+    :class:`learners.trainer.NetworkPredictor`.
     """
 
     def __init__(self, *, channels: int = 64, kernel_size: int = 3, dilations: Sequence[int] = (1, 2, 4, 8),

@@ -9,7 +9,7 @@ which, and gets them back afterwards:
   (:func:`learners.training.fit_scope`: BLAS and torch), every benchmark unit and the run's driver
   (:func:`benchmark.executors.pinned_threads`: every pool and torch) and every command (``benchmark.cli``: BLAS).
 * :func:`pin`: the same, for the rest of the process (never restored): a pool worker's start
-  (:mod:`benchmark.executors.pool`) and :func:`learners.train.configure_threads`.
+  (:mod:`benchmark.executors.pool`) and :func:`learners.trainer.configure_threads`.
 
 Both take ``pools``: which threadpoolctl pools, ``"all"`` (BLAS and OpenMP), ``"blas"`` or ``"none"``; ``torch``:
 torch's intra-op threads too (torch is imported only then); ``load``: import numpy, ``scipy.linalg`` (and torch)

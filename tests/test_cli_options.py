@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmark import config, run_options
+from benchmark import cli_checks, config
 from benchmark.executors import available_cpus, ray_available
 from benchmark.experiment import cli_main
 from benchmark.identify_cli import cli_main as identify_main
@@ -58,22 +58,22 @@ def test_ray_address_check_has_a_timeout() -> None:
         pytest.skip("ray is not installed")
     # a TEST-NET-1 address (RFC 5737): never routed, so the connect either times out or fails at once
     with pytest.raises(config.ConfigError, match="not reachable within 0.2 s"):
-        run_options.check_ray("192.0.2.1:6379", timeout_s=0.2)
+        cli_checks.check_ray("192.0.2.1:6379", timeout_s=0.2)
     with pytest.raises(config.ConfigError, match="host:port"):
-        run_options.check_ray("127.0.0.1:port")
+        cli_checks.check_ray("127.0.0.1:port")
 
 
 def test_ray_auto_needs_a_running_cluster(monkeypatch, tmp_path) -> None:
     if not ray_available():
         pytest.skip("ray is not installed")
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
-    monkeypatch.setattr(run_options.tempfile, "gettempdir", lambda: str(tmp_path))
+    monkeypatch.setattr(cli_checks.tempfile, "gettempdir", lambda: str(tmp_path))
     with pytest.raises(config.ConfigError, match="no running Ray cluster"):
-        run_options.check_ray("auto")
+        cli_checks.check_ray("auto")
     (tmp_path / "ray").mkdir()
     (tmp_path / "ray" / "ray_current_cluster").write_text(f"127.0.0.1:{_closed_port()}\n")
     with pytest.raises(config.ConfigError, match="from 'auto'"):
-        run_options.check_ray("auto")
+        cli_checks.check_ray("auto")
 
 
 @pytest.mark.parametrize("n", ["0", "-1"])
@@ -83,10 +83,10 @@ def test_workers_below_one_are_refused(n, tmp_path, capsys) -> None:
 
 def test_workers_capped_at_the_cpus_with_a_log_line(logs) -> None:
     cpus = available_cpus()
-    assert run_options.check_workers(999, "local", "") == cpus
+    assert cli_checks.check_workers(999, "local", "") == cpus
     assert logs == [f"--workers 999: capped at {cpus} (the CPUs this process may use)"]
-    assert run_options.check_workers(1, "local", "") == 1 and len(logs) == 1
-    assert run_options.check_workers(999, "ray", "10.0.0.1:6379") == 999  # a cluster's CPUs
+    assert cli_checks.check_workers(1, "local", "") == 1 and len(logs) == 1
+    assert cli_checks.check_workers(999, "ray", "10.0.0.1:6379") == 999  # a cluster's CPUs
 
 
 def test_unwritable_out_is_refused(tmp_path, capsys) -> None:

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmark.clip_identification import VARIANTS
 from benchmark.data.schema import Clip, ClipMeta
 from benchmark.datasets import REGISTRY
 from benchmark.datasets.base import Dataset, IdentificationRuns, PayloadPair
 from benchmark.datasets.folder import FolderDataset
-from benchmark.identify import VARIANTS
 from benchmark.stages.context import RunContext
 from benchmark.stages.identification import identification_stage
 from identification.cura6 import cura6
@@ -119,7 +119,7 @@ def test_plugins_import_no_stage_the_run_or_the_report() -> None:
 def test_a_dataset_settings_section_is_typed_with_defaults(cls) -> None:
     """A plugin's ``config_section`` names a typed section of the settings (its own pydantic model, with every key's
     default and description), never an untyped dict."""
-    from benchmark import settings
+    from benchmark import config_schema as settings
 
     if cls.config_section is None:
         return

@@ -186,7 +186,7 @@ validation = "block"
 
 
 def test_qdd_columns_are_used_instead_of_differentiating(example, tmp_path, logs):
-    from benchmark.identify import samples_of
+    from benchmark.clip_identification import samples_of
 
     folder = copy_with(example, tmp_path / "qdd")
     for name in ("train_s20_l0p0", "ident_a"):

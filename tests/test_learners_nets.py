@@ -320,7 +320,7 @@ def test_arx_recovers_a_linear_system_and_picks_alpha_on_validation() -> None:
         make("arx_inc").fit(windows(64, 6, task="inverse_dynamics"))
 
 
-# --- inverse dynamics: sin q, cos q inputs, no ARX skip path (learners.train.TrigInput) -----------------------------
+# --- inverse dynamics: sin q, cos q inputs, no ARX skip path (learners.trainer.TrigInput) -----------------------------
 def gravity_windows(b: int = 400, w: int = 6, seed: int = 0) -> WindowSet:
     """Inverse-dynamics windows whose target is gravity-like, ``3 sin q + 2 cos q`` per joint at the last row [Nm]
     (q uniform over a full turn: far from linear)."""
@@ -334,7 +334,7 @@ def gravity_windows(b: int = 400, w: int = 6, seed: int = 0) -> WindowSet:
 
 def test_trig_input_appends_sin_and_cos_of_the_raw_angles() -> None:
     from learners.scaling import Standardizer
-    from learners.train import TrigInput, to_channels_first
+    from learners.trainer import TrigInput, to_channels_first
 
     ws = gravity_windows(8)
     sc = Standardizer.fit_windows(ws.x)
@@ -349,7 +349,7 @@ def test_trig_input_appends_sin_and_cos_of_the_raw_angles() -> None:
 
 
 def test_inputs_and_skip_auto_give_inverse_dynamics_trig_inputs_and_no_arx_skip() -> None:
-    from learners.train import SkipNet, TrigInput
+    from learners.trainer import SkipNet, TrigInput
 
     idw = gravity_windows(64)
     auto = {"inputs": "auto", "linear_skip": "auto"}

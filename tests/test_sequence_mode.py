@@ -16,7 +16,7 @@ from learners.lstm import LSTMPredictor
 from learners.scaling import Standardizer
 from learners.sequence import contiguous_runs, make_slices, receptive_field, sequence_output
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor
-from learners.train import to_channels_first
+from learners.trainer import to_channels_first
 from learners.training import Training
 from learners.windows import WindowSet
 

@@ -1,4 +1,4 @@
-"""The settings models (benchmark.settings): the loaded configuration of every profile is the same dict as before
+"""The settings models (benchmark.config_schema): the loaded configuration of every profile is the same dict as before
 the models (same keys, order, values and types, so the same unit-cache hash), the README is the generated text, and
 every bad value is refused with a message naming the key and what is expected."""
 
@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmark import config, settings
+from benchmark import config
+from benchmark import config_schema as settings
 from benchmark.errors import ConfigError
 
 REFERENCE = Path(__file__).parent / "reference" / "config_profiles.json"
@@ -39,7 +40,7 @@ def test_every_profile_loads_and_the_defaults_are_the_paper_profile() -> None:
 
 def test_readme_is_generated_from_the_models() -> None:
     assert README.read_text() == settings.readme(), \
-        "stale: python -m benchmark.settings --readme > benchmark/profiles/README.md"
+        "stale: python -m benchmark.config_schema --readme > benchmark/profiles/README.md"
     assert settings.main(["--check", str(README)]) == 0
 
 

@@ -129,9 +129,9 @@ def test_pin_is_process_wide_until_changed(loaded) -> None:
 def test_the_helpers_of_the_project_are_the_one_helper() -> None:
     """Every place that pins threads goes through :mod:`learners.threads` (identity, not a copy)."""
     from benchmark import executors
-    from learners import train, training
+    from learners import trainer, training
 
-    assert executors.available_cpus is training.available_cpus is train.available_cpus is threads.available_cpus
+    assert executors.available_cpus is training.available_cpus is trainer.available_cpus is threads.available_cpus
 
 
 def _limiting_calls(path: Path) -> list[str]:

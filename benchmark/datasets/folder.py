@@ -20,9 +20,9 @@ every error names the manifest file and the key.
   instead of differentiating, for the identification stage and for every predictor's windows (such a clip enters
   its split already prepared, :class:`benchmark.data.preprocess.Prepared`, so the unit's filter does not apply to
   it); the run's log, the summary and the identification text say so.
-* **Identification stage**: every variant of :data:`benchmark.identify.VARIANTS` on the
+* **Identification stage**: every variant of :data:`benchmark.clip_identification.VARIANTS` on the
   ``identification`` clips, validated on the ``validation`` clips, beside the URDF's own model (the prior row); the
-  core is :mod:`benchmark.identify`. Without identification clips the default split's training clips are used
+  core is :mod:`benchmark.clip_identification`. Without identification clips the default split's training clips are used
   (and its test clips without validation clips); the text says so.
 * **Noise floor**: with ``simulated: true`` and ``tau_true1..n`` columns, :meth:`FolderDataset.noise_free_torque`.
 * **Checked before the run starts** (:meth:`FolderDataset.load`, called before the run takes its lock): every file
@@ -219,9 +219,9 @@ class FolderDataset(Dataset):
         where the manifest gives it (:func:`benchmark.data.preprocess.resample_clip`)."""
         if self._clips is not None:
             return self._clips
+        from benchmark.clip_identification import load_clip
         from benchmark.data.preprocess import resample_clip
         from benchmark.data.schema import BadInputError, ClipMeta
-        from benchmark.identify import load_clip
 
         m = self.manifest
         robot = self.robot()
@@ -276,8 +276,8 @@ class FolderDataset(Dataset):
     def _check_identification(self, cfg: dict, clips: dict) -> None:
         """Enough identification samples for every variant of the identification stage (``BadInputError``
         naming the clips' files otherwise), checked with the dataset, before any stage runs."""
+        from benchmark.clip_identification import VARIANTS
         from benchmark.data.schema import BadInputError
-        from benchmark.identify import VARIANTS
         from identification.friction import friction_model
         from identification.identify import Layout
         from identification.regressor import DEFAULT_COULOMB_EPS

@@ -28,7 +28,7 @@ class TwinDataset(Dataset):
 
     def twin_config(self, cfg: dict, noise_scale: float | None = None):
         """The :class:`~benchmark.data.twin.TwinConfig` of the run (``twin.overrides`` keys and types are checked
-        by :mod:`benchmark.settings`; values the config itself refuses raise :class:`ConfigError`)."""
+        by :mod:`benchmark.config_schema`; values the config itself refuses raise :class:`ConfigError`)."""
         from benchmark.data.twin import TwinConfig
 
         over = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["twin"]["overrides"].items()}

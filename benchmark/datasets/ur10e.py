@@ -72,8 +72,8 @@ class UR10eDataset(Dataset):
         return GAIN_SETS[cfg["ur10e"]["gains"]]
 
     def check_config(self, cfg: dict) -> None:
-        """What the typed ``ur10e`` section (:mod:`benchmark.settings`: gains, decimate, folds, split names) leaves:
-        at least one split."""
+        """What the typed ``ur10e`` section (:mod:`benchmark.config_schema`: gains, decimate, folds, split names)
+        leaves: at least one split."""
         if not cfg["ur10e"]["splits"]:
             raise ConfigError(f"config key 'ur10e.splits' = []; expected a non-empty list of {', '.join(SPLITS)}")
 

@@ -22,6 +22,7 @@ another), so replacing ``benchmark.executors.compute`` (a test that forbids refi
 
 from __future__ import annotations
 
+from benchmark.cli_checks import ray_available  # the one definition
 from benchmark.executors import pool, ray_tasks, serial
 from benchmark.executors.base import (
     Options,
@@ -41,7 +42,6 @@ from benchmark.executors.signals import (
     ignore_further_signals,
     stop_on_signals,
 )
-from benchmark.run_options import ray_available  # the one definition
 from learners.threads import available_cpus  # the one definition
 
 __all__ = [

@@ -30,7 +30,7 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 def detection_config(cfg: dict) -> dict:
-    """The run's ``detection`` section (a copy). Its defaults have one place, :mod:`benchmark.settings` (keys
+    """The run's ``detection`` section (a copy). Its defaults have one place, :mod:`benchmark.config_schema` (keys
     documented in the generated ``benchmark/profiles/README.md``), under every configuration
     :func:`benchmark.config.load` builds, so every key is present."""
     return copy.deepcopy(cfg["detection"])

@@ -65,7 +65,7 @@ def push_row(name: str, det: dict | None, kind: str) -> dict:
 
 def _write(df, stem: Path, caption: str) -> list[str]:
     from benchmark import tables as tables_mod
-    from benchmark.store import atomic_write_text
+    from identification.files import atomic_write_text
 
     stem.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(stem.with_suffix(".csv"), df.to_csv(index=False))

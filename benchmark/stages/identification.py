@@ -2,7 +2,7 @@
 
 The dataset provides its runs (:meth:`benchmark.datasets.base.Dataset.identification_runs`: the runs to identify on,
 named validation sets, payload pairs); this stage identifies every variant of :data:`VARIANTS` on them with the core
-of ``python -m benchmark identify`` (:func:`benchmark.identify.identify_samples`: the URDF's own model as the
+of ``python -m benchmark identify`` (:func:`benchmark.clip_identification.identify_samples`: the URDF's own model as the
 prior row, reference torque columns as reference rows), scores on the validation sets (all samples and the moving
 ones), estimates the payload of each pair (:func:`identification.payload.identify_payload`) and writes
 ``identification.json``.
@@ -14,10 +14,10 @@ import logging
 
 import numpy as np
 
+from benchmark.clip_identification import VARIANTS  # noqa: F401 (re-exported; the one definition)
 from benchmark.data.store import config_hash
-from benchmark.identify import VARIANTS  # noqa: F401 (re-exported; the one definition)
 from benchmark.stages.results import ExcitationResults
-from benchmark.store import atomic_write_json
+from identification.files import atomic_write_json
 
 logger = logging.getLogger(__name__)
 
@@ -62,7 +62,7 @@ def identification_stage(ctx, excitation=None) -> dict:
     ``ctx``: the :class:`~benchmark.stages.context.RunContext`; ``excitation``: the excitation stage's design (a
     simulator runs it), or None. Returns ``{"title", "text", "validation", "models", "payload"}``; the whole result
     (``raw``) goes to ``<out>/identification.json``."""
-    from benchmark.identify import format_report, identify_samples, jsonable, samples_of
+    from benchmark.clip_identification import format_report, identify_samples, jsonable, samples_of
 
     runs = ctx.dataset.identification_runs(ctx.cfg, ctx.splits[ctx.base_variant], excitation)
     robot = ctx.robot
@@ -98,7 +98,7 @@ def identification_stage(ctx, excitation=None) -> dict:
 def _payload(robot, pair, runs) -> dict:
     """The payload estimate of one :class:`~benchmark.datasets.base.PayloadPair` (point mass, shared base
     parameters, viscous/Coulomb friction)."""
-    from benchmark.identify import samples_of
+    from benchmark.clip_identification import samples_of
     from identification.payload import identify_payload
 
     u = samples_of([pair.unloaded], runs.filter, runs.cutoff_hz, references=False)

@@ -109,7 +109,7 @@ def _predict_f64(pred, ws) -> np.ndarray | None:
 
     import torch
 
-    from learners.train import NetworkPredictor
+    from learners.trainer import NetworkPredictor
 
     if not isinstance(pred, NetworkPredictor) or type(pred)._offset is not NetworkPredictor._offset:
         return None

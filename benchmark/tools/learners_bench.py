@@ -32,7 +32,7 @@ from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
 from learners.registry import make
 from learners.sequence import SLICE_TARGETS
 from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor, parameter_report
-from learners.train import available_cpus, configure_threads
+from learners.trainer import available_cpus, configure_threads
 from learners.training import Training
 from learners.windows import WindowSet
 

@@ -242,8 +242,8 @@ def identification_section(n_samples: int) -> None:
     variant's identification (normal equations vs ``accumulation="qr"``, accumulation included)."""
     import tempfile
 
+    from benchmark.clip_identification import VARIANTS, acceleration_of
     from benchmark.data import generic
-    from benchmark.identify import VARIANTS, acceleration_of
     from identification.friction import friction_model
     from identification.identify import Layout, SampleCache, accumulate, identify
     from identification.normal_equations import accumulate_normal
