@@ -9,14 +9,17 @@ Pages:
   plot (sum MAE against detection at matched measured false alarms: a low MAE does not make a detector);
 * per task, on the first split: residual traces around three injected contacts (a push in motion, one at rest, an
   impulse) for the best predictors, persistence (forecast task), the observer and the oracle, with the thresholds;
-* with UR10e results: the labelled push episodes on the identified model's residual (onset jitter shown), and the
-  detections of the observer.
+* with real contact recordings (``results["detection"]["contact_recordings"]``): the labelled episodes on the
+  residual of the dataset's identified model (onset jitter shown), and the detections of the observer.
 
-Every figure carries the dataset label of the run (SIMULATED or MEASURED).
+Every figure carries the dataset label of the run (SIMULATED or MEASURED). The detector's settings (the alarm-time
+limit of the ROC points) are read from what the run wrote (``results["detection"]["detector"]``), never from the
+detection code.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator
 
 import matplotlib
@@ -25,7 +28,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from benchmark.detection.detector import MAX_ALARM_TIME_PCT  # noqa: E402
 from reports.figures import fit_text  # noqa: E402
 
 OBSERVER = "momentum observer"
@@ -57,15 +59,18 @@ def _num(x) -> float:
 
 
 def roc_figure(split: str, task: str, td: dict, sd: dict, det: dict) -> plt.Figure:
-    """ROC and the MAE-vs-detection plot of one split and task."""
+    """ROC and the MAE-vs-detection plot of one split and task; ROC points with the alarm on for more than the
+    run's ``detector.max_alarm_time_pct`` of the time are left out (all kept where the run wrote none)."""
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11.0, 4.8), gridspec_kw={"width_ratios": [1.35, 1.0]})
     target = float(det.get("false_alarms_per_h", 1.0))
+    max_on = (det.get("detector") or {}).get("max_alarm_time_pct")
+    max_on = float("inf") if max_on is None else float(max_on)
     matched = float(sd.get("matched_rate_per_h", target))
     for name, roc in sorted(td["roc"].items(), key=lambda kv: (kv[0] in (OBSERVER, ORACLE), kv[0])):
         fa = np.array([_num(v) for v in roc["false_alarms_per_h"]])
         dr = np.array([_num(v) for v in roc["detection_pct"]])
         on = np.array([_num(v) for v in roc.get("alarm_time_pct", [0.0] * len(fa))])
-        ok = np.isfinite(fa) & np.isfinite(dr) & (on <= MAX_ALARM_TIME_PCT)
+        ok = np.isfinite(fa) & np.isfinite(dr) & (on <= max_on)
         order = np.argsort(fa[ok], kind="stable")
         x, y = fa[ok][order], np.maximum.accumulate(dr[ok][order])  # best detection at <= x measured alarms/h
         line = ax.step(x, y, where="post", label=name, **_style(name))[0]
@@ -75,8 +80,9 @@ def roc_figure(split: str, task: str, td: dict, sd: dict, det: dict) -> plt.Figu
     if matched > target:
         ax.axvline(matched, color="tab:olive", ls=":", lw=1, label=f"1 alarm in test ({matched:.3g}/h)")
     ax.set_xlabel("false alarms per hour, measured on contact-free test samples", fontsize=8)
-    fig.text(0.01, 0.005, f"ROC points with the alarm on for more than {MAX_ALARM_TIME_PCT:g} % of the contact-free "
-             "time are left out (merged events undercount there).", fontsize=7, va="bottom")
+    if math.isfinite(max_on):
+        fig.text(0.01, 0.005, f"ROC points with the alarm on for more than {max_on:g} % of the contact-free "
+                 "time are left out (merged events undercount there).", fontsize=7, va="bottom")
     ax.set_ylabel(fit_text("contacts detected [%] (best at ≤ x; dots: sweep points)", 3.0, 9), fontsize=9)
     ax.set_ylim(-2, 102)
     ax.grid(alpha=0.3)
@@ -177,7 +183,8 @@ def traces_figure(split: str, task: str, td: dict, det: dict) -> plt.Figure | No
 
 
 def pushes_figure(ur: dict) -> plt.Figure | None:
-    """The UR10e residual of every collision file with the labelled push episodes and the observer's detections."""
+    """The residual of every real contact recording (``results["detection"]["contact_recordings"]``) with the
+    labelled episodes and the observer's detections."""
     labels = ur.get("labels") or {}
     traces = labels.get("traces") or {}
     if not traces:
@@ -220,7 +227,7 @@ def pushes_figure(ur: dict) -> plt.Figure | None:
            f"{1000 * float(np.median(jit)) if jit else float('nan'):.0f} ms, max "
            f"{1000 * float(np.max(jit)) if jit else float('nan'):.0f} ms. Labeller: {labels.get('method', '')}.")
     fig.text(0.01, 0.005, fit_text(txt, 8.5, 7), fontsize=7, va="bottom")
-    _label(fig, ur.get("label", "MEASURED data (UR10e)"))
+    _label(fig, ur.get("label", ""))
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     return fig
 
@@ -236,7 +243,7 @@ def figure_specs(results: dict) -> list[tuple[str, Callable[..., plt.Figure | No
     det = results.get("detection", results if "splits" in results else None)
     if not det:
         return []
-    meta = _pick(det, ("false_alarms_per_h", "label"))
+    meta = _pick(det, ("false_alarms_per_h", "label", "detector"))
     specs: list[tuple[str, Callable[..., plt.Figure | None], tuple]] = []
     splits = det.get("splits", {})
     for split, sd in splits.items():
@@ -249,8 +256,8 @@ def figure_specs(results: dict) -> list[tuple[str, Callable[..., plt.Figure | No
         for task, td in sd.get("tasks", {}).items():
             specs.append((f"detection traces {split} {task}", traces_figure,
                           (split, task, _pick(td, ("rows", "traces")), meta)))
-    if det.get("ur10e"):
-        specs.append(("UR10e pushes", pushes_figure, (det["ur10e"],)))
+    if det.get("contact_recordings"):
+        specs.append(("contact recordings", pushes_figure, (det["contact_recordings"],)))
     return specs
 
 

@@ -55,15 +55,13 @@ OnPage = Callable[[str, int, plt.Figure], None]
 
 @functools.cache
 def code_hash() -> str:
-    """SHA-256 of the drawing code: :data:`CODE_FILES`, matplotlib's version and its rcParams."""
-    from reports import detection_figures
-
+    """SHA-256 of the drawing code: :data:`CODE_FILES`, matplotlib's version and its rcParams (the detector's
+    settings a figure reads come with its data, from ``results.json``)."""
     h = hashlib.sha256()
     for path in CODE_FILES:
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     h.update(f"matplotlib {matplotlib.__version__}\0".encode())
     h.update(repr(sorted((k, repr(v)) for k, v in matplotlib.rcParams.items() if k != "backend")).encode())
-    h.update(repr(detection_figures.MAX_ALARM_TIME_PCT).encode())
     return h.hexdigest()
 
 

@@ -245,6 +245,7 @@ def test_stage_writes_tables_and_figures(runner, tmp_path):
         assert "SIMULATED" in (runner.out / t["csv"]).with_suffix(".md").read_text()
     obs = out["splits"]["tiny"]["observer"]
     assert obs["status"] == "ok" and obs["observer"]["gain_hz"] == 5.0
+    assert out["detector"]["max_alarm_time_pct"] > 0 and "ur10e" not in out and "contact_recordings" not in out
     figs = list(detection_figures.iter_figures({"detection": out}))
     assert len(figs) == 4  # ROC x 2 tasks, traces x 2 tasks
     for f in figs:
@@ -262,9 +263,84 @@ def test_free_mask_excludes_contacts_and_guard():
     assert free[:100].all() and not free[100 + 34:100 + 49].any() and free[100 + 49] and free[100 + 33]
 
 
+# --- real contacts: through the dataset protocol, named by the configuration -----------------------------------------
+def test_reference_row_source_is_the_configured_dataset(runner, monkeypatch):
+    """On a run whose dataset has no recordings, the observer-only row comes from ``detection.reference_dataset``
+    (through :meth:`Dataset.contact_recordings` only); an empty name turns it off; the run's own recordings win."""
+    from benchmark.datasets.base import ContactRecordings
+    from benchmark.stages import detection_data
+
+    calls = []
+
+    class Named:
+        name, label = "toy", "MEASURED data (toy)"
+
+        def rate_hz(self, cfg):
+            return RATE
+
+        def contact_recordings(self, cfg, rate_hz):
+            calls.append(rate_hz)
+            return None
+
+    monkeypatch.setattr("benchmark.datasets.get", lambda name: Named() if name == "toy" else pytest.fail(name))
+    dc = det.detection_config(runner.cfg)
+    on = det._merge(dc, {"ur10e_pushes": {"enabled": True}})
+    assert detection_data.reference_contacts(runner.cfg, {**on, "reference_dataset": ""}) is None and not calls
+    assert detection_data.reference_contacts(runner.cfg, {**on, "reference_dataset": "toy"}) is None and calls == [RATE]
+    assert detection_data.reference_contacts(runner.cfg, {**dc, "reference_dataset": "toy"}) is None  # disabled
+    assert len(calls) == 1
+    rec = ContactRecordings(clips=[], files=[], labels=None, label="x")
+    assert rec.table == "contact_recordings" and rec.reference_row.startswith("momentum observer")
+
+
+def test_detection_code_names_no_dataset_and_identifies_nothing():
+    """The stage and the detector library hold no dataset name nor dataset loading; the library never identifies a
+    model; the report reads the detector's settings from the results, never from ``benchmark.detection``."""
+    import ast
+
+    import benchmark.config_schema as schema
+
+    root = Path(det.__file__).resolve().parents[2]
+    files = [*sorted((root / "benchmark" / "detection").glob("*.py")),
+             *sorted((root / "benchmark" / "stages").glob("detection*.py"))]
+    for f in files:
+        tree = ast.parse(f.read_text())
+        strings = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+        assert not strings & {"ur10e", "twin"}, f.name
+        mods = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        assert not {m for m in mods if m and ("ur10e" in m or m.startswith("benchmark.datasets.twin"))}, f.name
+        if f.parent.name == "detection":
+            assert "identification.identify" not in mods, f.name
+    rep = (root / "reports" / "detection_figures.py").read_text()
+    assert "benchmark.detection" not in {n.module for n in ast.walk(ast.parse(rep)) if isinstance(n, ast.ImportFrom)}
+    assert schema.defaults()["detection"]["reference_dataset"] == "ur10e"
+
+
+def test_report_reads_the_alarm_time_limit_from_the_results(runner):
+    """The ROC figure leaves out the points the run's own ``detector.max_alarm_time_pct`` excludes."""
+    from reports import detection_figures as F
+
+    roc_ = {"false_alarms_per_h": [0.5, 1.0], "detection_pct": [10.0, 90.0], "delay_median_ms": [1.0, 1.0],
+            "alarm_time_pct": [1.0, 50.0]}
+    td = {"roc": {"p": roc_}, "rows": [{"detector": "p"}]}
+
+    def plotted(det):
+        fig = F.roc_figure("s", "forecast", td, {"matched_rate_per_h": 1.0}, det)
+        ys = [max(line.get_ydata()) for line in fig.axes[0].get_lines() if line.get_label() == "p"]
+        F.plt.close(fig)
+        return ys[0]
+
+    assert plotted({"detector": {"max_alarm_time_pct": 5.0}}) == 10.0
+    assert plotted({"detector": {"max_alarm_time_pct": 60.0}}) == 90.0
+    out = det.detector_settings()
+    from benchmark.detection.detector import MAX_ALARM_TIME_PCT
+
+    assert out == {"max_alarm_time_pct": MAX_ALARM_TIME_PCT}
+
+
 # --- UR10e push labels (MEASURED) ------------------------------------------------------------------------------------
 def test_ur10e_push_episodes_are_found(ur10e_dir):
-    from benchmark.detection.labels import label_ur10e_pushes
+    from benchmark.datasets.ur10e_contacts import label_ur10e_pushes
 
     eps = label_ur10e_pushes(ur10e_dir)
     files = {e.file for e in eps}
@@ -275,3 +351,16 @@ def test_ur10e_push_episodes_are_found(ur10e_dir):
         assert all(b.onset_s > a.end_s for a, b in zip(mine, mine[1:]))
     assert all(0.25 <= e.end_s - e.onset_s <= 5.0 and e.peak_nm > 10.0 for e in eps)
     assert np.median([e.onset_jitter_s for e in eps]) < 0.3 and np.median([e.support for e in eps]) > 0.8
+
+
+def test_ur10e_recordings_come_through_the_protocol(ur10e_dir):
+    """The UR10e hands its push recordings over with their labels and how the tables name them."""
+    from benchmark import config as config_mod
+    from benchmark.datasets.ur10e import UR10eDataset
+
+    cfg = config_mod.load("quick", None, [])
+    cfg["ur10e"]["root"] = str(ur10e_dir)
+    rec = UR10eDataset().contact_recordings(cfg, 25.0)
+    assert rec is not None and rec.table == "ur10e_pushes" and len(rec.clips) == len(rec.files) == 2
+    assert rec.labels.episodes and {e.file for e in rec.labels.episodes} <= set(rec.files)
+    assert rec.title.startswith("the labelled UR10e push episodes") and rec.label.startswith("MEASURED")

@@ -15,7 +15,8 @@ A dataset plugin (one module in :mod:`benchmark.datasets`, one line in its ``REG
 * ``identification_runs(cfg, splits, excitation)``: the :class:`IdentificationRuns` of the identification stage
   (:mod:`benchmark.stages.identification`, one stage for every dataset): the runs to identify on, the named
   validation sets, payload pairs, and the lines that describe them;
-* ``contact_recordings(cfg, rate_hz)``: real contact recordings for the detection stage, where it has them;
+* ``contact_recordings(cfg, rate_hz)``: real contact recordings and their labelled episodes for the detection stage,
+  where it has them (the dataset loads and labels them; the stage only scores them);
 * ``summary(cfg)``: an optional plain-text summary of the loaded data for the report;
 * ``extra_training_clips(cfg, split, n)``: training clips beyond a split's own for the training-size sweep, where
   the dataset can make them (a simulator);
@@ -48,12 +49,20 @@ class PayloadPair:
 
 @dataclass(frozen=True)
 class ContactRecordings:
-    """Recordings with real contacts (pushes on the arm) at the run's rate, and their labelled episodes."""
+    """Recordings with real contacts (pushes on the arm) at the run's rate, their labelled episodes, and how the
+    detection stage names them: ``title`` in its caption ("Detection of <title>, ..."), ``table`` in its file name
+    (``tables/detection_<table>.csv``), and, where the observer alone is scored on them as the reference of another
+    dataset's run (``detection.reference_dataset``), ``reference_row`` (its row) and ``reference_runs`` (the runs its
+    model and thresholds come from)."""
 
     clips: list  # benchmark.data.schema.Clip, at the run's rate
     files: list[str]  # file name of each clip (the labels' episodes name them)
     labels: Any  # benchmark.detection.labels.PushLabels (``episodes``, ``to_dict()``)
     label: str  # the data's label (MEASURED / SIMULATED)
+    title: str = "the labelled contact episodes"
+    table: str = "contact_recordings"
+    reference_row: str = "momentum observer (reference model)"
+    reference_runs: str = "training runs"
 
 
 @dataclass(frozen=True)
@@ -136,7 +145,8 @@ class Dataset:
         return None
 
     def contact_recordings(self, cfg: dict, rate_hz: float) -> ContactRecordings | None:
-        """Real contact recordings (pushes on the arm) at ``rate_hz`` for the detection stage, or None."""
+        """Real contact recordings (pushes on the arm) at ``rate_hz`` with their labelled episodes, for the detection
+        stage; None (the default) where the dataset has none."""
         return None
 
     def extra_training_clips(self, cfg: dict, split, n: int) -> list:

@@ -197,8 +197,8 @@ class UR10eDataset(Dataset):
 
     def contact_recordings(self, cfg: dict, rate_hz: float) -> ContactRecordings | None:
         """The push recordings of ``collision/`` at ``rate_hz`` (every k-th sample) with their labels
-        (:func:`benchmark.detection.labels.push_labels`, the run's gain set); None where the folder has none."""
-        from benchmark.detection.labels import collision_files, push_labels
+        (:func:`benchmark.datasets.ur10e_contacts.push_labels`, the run's gain set); None where the folder has none."""
+        from benchmark.datasets.ur10e_contacts import collision_files, push_labels
 
         root = self.root(cfg)
         files = collision_files(root)
@@ -211,4 +211,8 @@ class UR10eDataset(Dataset):
             native = 1.0 / float(np.median(np.diff(clip.t)))
             clips.append(self._clip(cfg, f, step=max(1, int(round(native / rate_hz))),
                                     role="test"))
-        return ContactRecordings(clips=clips, files=[f.name for f in files], labels=labels, label=self.label)
+        return ContactRecordings(clips=clips, files=[f.name for f in files], labels=labels, label=self.label,
+                                 title="the labelled UR10e push episodes (collision/ recordings, labels: "
+                                       "benchmark.detection.labels)",
+                                 table="ur10e_pushes", reference_row="momentum observer (UR10e model)",
+                                 reference_runs="UR10e excitation runs")

@@ -1,19 +1,13 @@
-"""Labelling the UR10e push episodes (``collision/`` of the UR10e set: MEASURED, unlabelled in the source).
+"""Labelling real contact episodes (pushes on a held arm) in recordings that come unlabelled from their source.
 
-In ``collision/ur-20_01_22-push_pose_{1,2}.csv`` (about 18.5 s each at ~100 Hz) the arm holds a pose under position
-control while a person pushes it by hand; the source gives no labels. The labels here are made by a documented,
-reproducible, **offline** (non-causal) change detector on the residual of the identified model:
+A dataset with such recordings (:meth:`benchmark.datasets.base.Dataset.contact_recordings`; the UR10e's pushes:
+:mod:`benchmark.datasets.ur10e_contacts`) gives the residual ``r = tau - model(q, qd, qdd)`` [Nm] of each recording
+under its own identified model; the labels here are made from it by a documented, reproducible, **offline**
+(non-causal) change detector (:func:`label_episodes`). Nothing here loads a file or identifies a model.
 
-Residual
-    ``r = tau - model(q, qd, qdd)`` [Nm] at the native rate, ``tau`` = drive gains (``drvGains`` by default) x current,
-    ``model`` = LMI + viscous/Coulomb + rotor inertia identified on every unloaded excitation run of
-    ``identification_data/`` (:func:`benchmark.ur10e_identification.identification_files`, zero-phase 2 Hz
-    acceleration). The arm is almost still (|qd| < 0.03 rad/s), so the residual is the holding torque minus the
-    model's gravity: flat at rest, shifted by the hand's torque during a push (tens of Nm on joints 1-3).
 Noise scale
     ``sigma_j = 1.4826 MAD(diff r_j) / sqrt 2`` per joint and file (the difference removes the level shifts that
-    stiction leaves after a push; the residual at rest is white: lag-1 autocorrelation 0.04). Measured: 0.5, 0.5,
-    0.2, 0.12, 0.12, 0.12 Nm.
+    stiction leaves after a push).
 Detector (a median baseline with hysteresis)
     The baseline ``b`` is the median of the residual over the last ``baseline_s`` of quiet samples (the first
     ``baseline_s`` of the file to start). An episode **starts** where some ``|r_j - b_j| > k_on sigma_j``; its onset is
@@ -29,7 +23,7 @@ Uncertainty
     (the variant's episode whose onset is nearest, within ``[onset - 0.5 s, end]``) give the onset jitter (max - min,
     [s]) and the support (share of variants that find it). The episode list is that of the default parameters.
 
-:func:`label_ur10e_pushes` returns the episodes; :func:`push_labels` also the residual traces for the figure.
+:func:`label_episodes` returns the episodes with their uncertainty and the residual traces (:class:`PushLabels`).
 """
 
 from __future__ import annotations
@@ -37,14 +31,10 @@ from __future__ import annotations
 import itertools
 import logging
 from dataclasses import asdict, dataclass, field, replace
-from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 
 logger = logging.getLogger(__name__)
-
-COLLISION_DIR = "collision"
 
 
 @dataclass(frozen=True)
@@ -93,7 +83,7 @@ class PushLabels:
     traces: dict[str, dict] = field(default_factory=dict)
     params: LabelParams = field(default_factory=LabelParams)
     model: str = ""
-    gains: str = "drvGains"
+    gains: str = ""
 
     def to_dict(self, max_points: int = 1200) -> dict:
         """JSON-able; traces thinned to at most ``max_points`` samples per file (for the figure)."""
@@ -174,52 +164,21 @@ def detect_episodes(t: np.ndarray, r: np.ndarray, params: LabelParams = LabelPar
     return out
 
 
-@lru_cache(maxsize=4)
-def identified_model(root: str, gains: str = "drvGains"):
-    """LMI + viscous/Coulomb + rotor inertia on the unloaded excitation runs of ``root`` (cached per process)."""
-    from benchmark.data.ur10e import GAIN_SETS
-    from benchmark.ur10e_identification import identification_files, load_samples
-    from identification.identify import identify
-    from identification.urdf import from_urdf
-
-    g = GAIN_SETS[gains]
-    robot = from_urdf(Path(root) / "ur10e.urdf", drive_gain=g, name="ur10e")
-    s = load_samples(identification_files(Path(root)), g, "zero_phase")
-    return identify(robot, s.q, s.qd, s.qdd, s.tau, method="lmi", friction="viscous_coulomb", rotor_inertia=True)
-
-
-def collision_files(root: str | Path) -> list[Path]:
-    """The push recordings (``collision/*.csv``), sorted."""
-    return sorted((Path(root) / COLLISION_DIR).glob("*.csv"))
-
-
-def push_residuals(root: str | Path, gains: str = "drvGains") -> dict[str, dict]:
-    """``{file: {"t" [s], "r" (T, 6) [Nm], "sigma" (6,) [Nm]}}`` of every collision file at the native rate."""
-    from benchmark.data.preprocess import acceleration
-    from benchmark.data.ur10e import GAIN_SETS, load_ur10e_csv_report
-
-    model = identified_model(str(Path(root).resolve()), gains)
-    out = {}
-    for f in collision_files(root):
-        clip, _ = load_ur10e_csv_report(f, repair=True, gains=GAIN_SETS[gains])
-        qdd = acceleration(clip.t, clip.qd, kind="zero_phase")
-        r = clip.tau - model.predict(clip.q, clip.qd, qdd)
-        out[f.name] = {"t": clip.t, "r": r, "sigma": noise_scale(r)}
-    return out
-
-
 def _match(ep: tuple, others: list[tuple]) -> tuple | None:
     on, en = ep[0], ep[1]
     cand = [o for o in others if on - 0.5 <= o[0] <= en]
     return min(cand, key=lambda o: abs(o[0] - on)) if cand else None
 
 
-def push_labels(root: str | Path, gains: str = "drvGains", params: LabelParams = LabelParams(),
-                variants: tuple[LabelParams, ...] = VARIANTS) -> PushLabels:
-    """Episodes of every collision file with their uncertainty, and the residual traces (module docstring)."""
-    res = push_residuals(root, gains)
+def label_episodes(residuals: dict[str, dict], params: LabelParams = LabelParams(),
+                   variants: tuple[LabelParams, ...] = VARIANTS, model: str = "", gains: str = "") -> PushLabels:
+    """Episodes of every recording with their uncertainty, and the residual traces (module docstring).
+
+    ``residuals``: ``{file: {"t" [s], "r" (T, n) [Nm], "sigma" (n,) [Nm]}}``, the residual of each recording under
+    the dataset's identified model (``sigma``: :func:`noise_scale` of ``r``); ``model`` and ``gains`` describe
+    them on the labels."""
     episodes: list[PushEpisode] = []
-    for name, d in res.items():
+    for name, d in residuals.items():
         ref = detect_episodes(d["t"], d["r"], params, d["sigma"])
         alt = [detect_episodes(d["t"], d["r"], v, d["sigma"]) for v in variants]
         for ep in ref:
@@ -230,10 +189,4 @@ def push_labels(root: str | Path, gains: str = "drvGains", params: LabelParams =
                                         onset_jitter_s=float(max(ons) - min(ons)),
                                         end_jitter_s=float(max(ens) - min(ens)),
                                         support=len(hits) / max(len(variants), 1)))
-    return PushLabels(episodes=episodes, traces=res, params=params,
-                      model="LMI + viscous/Coulomb + rotor inertia on the unloaded UR10e excitation runs", gains=gains)
-
-
-def label_ur10e_pushes(root: str | Path, gains: str = "drvGains") -> list[PushEpisode]:
-    """The labelled push episodes of the UR10e ``collision/`` files in ``root`` (module docstring)."""
-    return push_labels(root, gains).episodes
+    return PushLabels(episodes=episodes, traces=residuals, params=params, model=model, gains=gains)

@@ -23,16 +23,17 @@ the twin's 41.7 ms sample period, so ``a = 0.27`` per 24 Hz step: a step contact
 sample (the trapezoid halves the first interval) and 83 % in the second. Higher gains do not help at this rate
 (``a -> 0``: ``r`` becomes the raw one-interval estimate ``e``); lower gains smooth noise and delay detection.
 
-The model: :func:`dynamics_from_identified` writes the identified standard parameters (LMI, physically consistent:
-:meth:`IdentifiedModel.identified_robot`) into a Pinocchio model; :func:`identify_for_observer` identifies it on
-prepared clips (zero-phase acceleration: identification is offline). The observer itself needs no acceleration: it
-reads ``q``, the feedback velocity ``qd`` and the measured torque only, causally.
+The model: :func:`dynamics_from_identified` writes the standard parameters of a model identified elsewhere (LMI,
+physically consistent: :meth:`IdentifiedModel.identified_robot`) into a Pinocchio model; nothing here identifies one
+(the detection stage identifies it on a split's training clips: :func:`benchmark.stages.detection_data.
+observer_model`). The observer itself needs no acceleration: it reads ``q``, the feedback velocity ``qd`` and the
+measured torque only, causally.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,22 +102,6 @@ def dynamics_from_identified(model) -> Dynamics:
     return Dynamics(model=robot.model, rotor_inertia=ia, friction=fric,
                     description=f"{model.method.upper()} + {model.friction}"
                                 + (" + rotor inertia" if model.layout.rotor_inertia else ""))
-
-
-def identify_for_observer(robot, clips: Sequence, *, method: str = "lmi", friction: str = "viscous_coulomb",
-                          rotor_inertia: bool = True, cutoff_hz: float = 2.0, max_samples: int | None = None,
-                          seed: int = 0):
-    """Identify on raw clips (each prepared with the zero-phase filter at ``cutoff_hz`` [Hz]); at most
-    ``max_samples`` samples, a seeded random subset. Returns the :class:`IdentifiedModel`."""
-    from benchmark.data.preprocess import prepare
-    from identification.identify import identify
-
-    preps = [prepare(c, filter="zero_phase", cutoff_hz=cutoff_hz) for c in clips]
-    q, qd, qdd, tau = (np.concatenate([getattr(p, a) for p in preps]) for a in ("q", "qd", "qdd", "tau"))
-    if max_samples is not None and q.shape[0] > max_samples:
-        idx = np.sort(np.random.default_rng(seed).choice(q.shape[0], size=int(max_samples), replace=False))
-        q, qd, qdd, tau = q[idx], qd[idx], qdd[idx], tau[idx]
-    return identify(robot, q, qd, qdd, tau, method=method, friction=friction, rotor_inertia=rotor_inertia)
 
 
 def momentum_observer(dyn: Dynamics, t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,

@@ -30,17 +30,20 @@ Reference rows, scored on the same samples with the same thresholds rule:
 * where the dataset knows the noise-free torque (the twin): the **oracle** residual ``tau_measured - tau_true`` (the
   sensor noise alone), the best any model of the torque could do: :func:`oracle_detection`.
 
-**Real contacts** (:meth:`benchmark.datasets.base.Dataset.contact_recordings`; the UR10e plugin's ``collision/``
-runs, labelled by :mod:`benchmark.detection.labels`): with a dataset that has them every unit's predictor and the
-observer are also scored on them (detection delay from the labelled onset, false alarms outside the episodes);
-otherwise, when ``detection.ur10e_pushes.enabled`` and the reference dataset (:data:`REFERENCE_CONTACTS`) has them,
-the observer alone is (identified and thresholded on that dataset's training and validation runs, its label on the
-rows). The split data, the injection and the recordings are :mod:`benchmark.stages.detection_data`; the table rows
-:mod:`benchmark.stages.detection_tables`.
+**Real contacts**, recorded and labelled by a dataset (:meth:`benchmark.datasets.base.Dataset.contact_recordings`;
+e.g. the UR10e's ``collision/`` runs, :mod:`benchmark.datasets.ur10e_contacts`): with a dataset that has them every
+unit's predictor and the observer are also scored on them (detection delay from the labelled onset, false alarms
+outside the episodes); otherwise, when ``detection.ur10e_pushes.enabled`` and the dataset the configuration names in
+``detection.reference_dataset`` has them, the observer alone is (identified and thresholded on that dataset's
+training and validation runs, its label on the rows). The split data, the observer's model, the injection and the
+recordings are :mod:`benchmark.stages.detection_data`; the table rows :mod:`benchmark.stages.detection_tables`.
 
-:func:`detection_stage` (after all units) writes ``tables/detection_<split>_<task>.csv|md`` and
-``tables/detection_ur10e_pushes.csv|md`` and returns the dict stored in ``results.json`` (``pages`` of
-:mod:`reports.detection_figures` draws it). Every table and figure carries the dataset's label.
+:func:`detection_stage` (after all units) writes ``tables/detection_<split>_<task>.csv|md`` and the real-contact table
+``tables/detection_<ContactRecordings.table>.csv|md`` (the UR10e's: ``detection_ur10e_pushes``) and returns the dict
+stored in ``results.json`` (``pages`` of :mod:`reports.detection_figures` draws it): the real-contact table under
+``contact_recordings``, the detector's own settings the report needs under ``detector``. Every table and figure
+carries the dataset's label. Its steps (:func:`_split_step`, :func:`_task_table`, :func:`_contacts_table`) hand over
+typed values (:class:`SplitOutcome`, :class:`~benchmark.stages.detection_data.RealContacts`).
 """
 
 from __future__ import annotations
@@ -48,23 +51,26 @@ from __future__ import annotations
 import logging
 import math
 import traceback
+from dataclasses import dataclass
 
 import numpy as np
 
 from benchmark.detection.contacts import Contact
-from benchmark.detection.detector import Rows, roc, score, set_thresholds, smooth
+from benchmark.detection.detector import MAX_ALARM_TIME_PCT, Rows, roc, score, set_thresholds, smooth
 from benchmark.stages.detection_data import (  # noqa: F401 (re-exported)
-    REFERENCE_CONTACTS,
     PushData,
+    RealContacts,
     SetData,
     SplitData,
     _clean,
-    _contacts,
     _merge,
-    _push_data,
     _push_data_of,
     _set_data,
+    detection_cache,
     detection_config,
+    observer_model,
+    reference_contacts,
+    run_contacts,
     split_data,
 )
 from benchmark.stages.detection_tables import _write, matched_point, push_row, table_row  # noqa: F401
@@ -141,7 +147,7 @@ def _traces(x: np.ndarray, data: SplitData, th, dc: dict) -> list[dict]:
 def evaluate_residuals(data: SplitData, r_val: np.ndarray, r_test: np.ndarray, dc: dict,
                        r_push: np.ndarray | None = None) -> dict:
     """Thresholds on ``r_val`` at the configured rate, the contacts' detection on ``r_test``, the ROC, the traces,
-    and (with ``r_push``) the UR10e pushes. Residuals [Nm] on the rows of ``data.val`` / ``data.test``."""
+    and (with ``r_push``) the real contact recordings. Residuals [Nm] on the rows of ``data.val`` / ``data.test``."""
     m = int(dc["smoothing_samples"])
     th = set_thresholds(r_val, data.val.rows, float(dc["false_alarms_per_h"]), smoothing=m, merge=data.merge,
                         min_events=int(dc["min_events"]), tail=dc["tail"])
@@ -155,7 +161,7 @@ def evaluate_residuals(data: SplitData, r_val: np.ndarray, r_test: np.ndarray, d
     res["residual_rms_val_nm"] = np.sqrt(np.mean((r_val - np.median(r_val, axis=0)) ** 2, axis=0)).tolist()
     if r_push is not None and data.pushes is not None:
         pu = dc["ur10e_pushes"]
-        res["ur10e_pushes"] = score_pushes(r_push, data.pushes, th, data.merge, pu["pre_s"], pu["post_s"])
+        res["contact_recordings"] = score_pushes(r_push, data.pushes, th, data.merge, pu["pre_s"], pu["post_s"])
     res["status"] = "ok"
     return res
 
@@ -165,10 +171,10 @@ def _unit_windows(ctx, unit, data: SplitData):
     """Windows of the validation, injected test and push clips for the unit's task/window/filter (the last key is
     kept on the ctx: units are enumerated data-major)."""
     key = (data.key, unit.task, unit.window, unit.filter)
-    cached = ctx.memo.get("detection_windows")
-    if cached is not None and cached[0] == key:
-        return cached[1]
-    ctx.memo["detection_windows"] = None
+    cache = detection_cache(ctx)
+    if cache.windows is not None and cache.windows[0] == key:
+        return cache.windows[1]
+    cache.windows = None
     w_max, cut = data.w_max, ctx.dataset.cutoff_hz(ctx.cfg)
 
     def wins(clips):
@@ -179,14 +185,14 @@ def _unit_windows(ctx, unit, data: SplitData):
     for ws, sd in ((out[0], data.val), (out[1], data.test)):
         if len(ws) != len(sd.rows) or not np.allclose(ws.y, sd.y, rtol=0, atol=1e-9):
             raise RuntimeError("detection windows are not aligned with the evaluated samples")
-    ctx.memo["detection_windows"] = (key, out)
+    cache.windows = (key, out)
     return out
 
 
 #: keys of the ``detection`` section that only score residuals: changing them rescores, it predicts nothing again
 #: (every other key, e.g. the contacts, decides the injected test clips the predictors are run on)
 SCORING_KEYS = ("enabled", "false_alarms_per_h", "merge_s", "grace_s", "min_events", "tail", "roc_factors",
-                "trace_pre_s", "trace_post_s", "observer")
+                "trace_pre_s", "trace_post_s", "observer", "reference_dataset")
 
 
 def inputs_ident(cfg: dict) -> dict:
@@ -238,16 +244,12 @@ def evaluate_unit(ctx, unit, pred_obj) -> dict:
 
 # --- reference detectors ------------------------------------------------------------------------------------------
 def _observer_model(ctx, split: str, noise_scale: float, oc: dict):
-    from benchmark.detection.observer import identify_for_observer
-
-    cache = ctx.memo.setdefault("detection_models", {})
+    cache = detection_cache(ctx).models
     key = (noise_scale, split, repr(oc))
     if key not in cache:
         sp = ctx.splits[noise_scale][split]
-        cache[key] = identify_for_observer(ctx.robot, sp.train, method=oc["method"], friction=oc["friction"],
-                                           rotor_inertia=bool(oc["rotor_inertia"]),
-                                           cutoff_hz=ctx.dataset.cutoff_hz(ctx.cfg),
-                                           max_samples=ctx.cfg["training"].get("max_identification_samples"))
+        cache[key] = observer_model(ctx.robot, sp.train, oc, ctx.dataset.cutoff_hz(ctx.cfg),
+                                    ctx.cfg["training"].get("max_identification_samples"))
     return cache[key]
 
 
@@ -301,37 +303,31 @@ def oracle_detection(ctx, split: str, noise_scale: float | None = None) -> dict 
     return _clean(res)
 
 
-def ur10e_observer_detection(ctx) -> dict | None:
-    """The observer alone on the contact recordings of :data:`REFERENCE_CONTACTS` when the run's dataset has none
-    (that dataset's label on every row): identified on that dataset's default split's training runs, thresholds on
-    its validation runs, the run's false-alarm rate, at that dataset's rate. None when disabled or the data are
-    absent."""
-    from benchmark import datasets
-    from benchmark.detection.observer import dynamics_from_identified, identify_for_observer
+def reference_observer_detection(ctx, dc: dict) -> tuple[RealContacts, dict] | None:
+    """The observer alone on the contact recordings of the dataset ``detection.reference_dataset`` names, when the
+    run's dataset has none (that dataset's label on every row): identified on that dataset's default split's
+    training runs, thresholds on its validation runs, the run's false-alarm rate, at that dataset's rate.
+    ``(the recordings, the result)``; None when disabled, unnamed or the data are absent."""
+    from benchmark.detection.observer import dynamics_from_identified
 
-    dc = detection_config(ctx.cfg)
-    if not dc["ur10e_pushes"]["enabled"] or _contacts(ctx) is not None:
+    if run_contacts(ctx) is not None:
         return None
-    ds = datasets.get(REFERENCE_CONTACTS)
+    ref = reference_contacts(ctx.cfg, dc)
+    if ref is None:
+        return None
+    ds, contacts = ref
     cfg = ctx.cfg
     try:
         rate = ds.rate_hz(cfg)
-        rec = ds.contact_recordings(cfg, rate)
-    except FileNotFoundError:
-        return None
-    if rec is None:
-        return None
-    try:
         splits, _ = ds.load(cfg, ds.base_variant(cfg))
         sp = splits[ds.default_split(cfg)]
         w_max = max_window(cfg)
         oc = dc["observer"]
-        model = identify_for_observer(ds.robot(cfg), sp.train, method=oc["method"], friction=oc["friction"],
-                                      rotor_inertia=bool(oc["rotor_inertia"]), cutoff_hz=ds.cutoff_hz(cfg),
-                                      max_samples=cfg["training"].get("max_identification_samples"))
+        model = observer_model(ds.robot(cfg), sp.train, oc, ds.cutoff_hz(cfg),
+                               cfg["training"].get("max_identification_samples"))
         dyn = dynamics_from_identified(model)
         val = _set_data(list(sp.val), w_max, rate, lambda c: None)
-        pd = _push_data_of(rec, rate, w_max)
+        pd = _push_data_of(contacts.recordings, rate, w_max)
         g = float(oc["gain_hz"])
         r_val = _observer_residual(dyn, val.clips, val.rows, g)
         merge = max(int(round(dc["merge_s"] * rate)), 1)
@@ -344,106 +340,156 @@ def ur10e_observer_detection(ctx) -> dict | None:
         res["labels"] = pd.labels
         res["label"] = ds.label
         res["status"] = "ok"
-        return _clean(res)
+        return contacts, _clean(res)
     except Exception as exc:  # noqa: BLE001
-        return {"status": "failed", "failure": f"{type(exc).__name__}: {exc}", "label": ds.label}
+        return contacts, {"status": "failed", "failure": f"{type(exc).__name__}: {exc}", "label": ds.label}
+
+
+# --- the stage ----------------------------------------------------------------------------------------------------
+#: the row names of the reference detectors in the tables
+OBSERVER_ROW = "momentum observer"
+ORACLE_ROW = "oracle (noise-free torque)"
+
+
+def detector_settings() -> dict:
+    """The detector's own settings (not configurable) that the report reads from ``results.json``: ROC points with
+    the alarm on for more than ``max_alarm_time_pct`` % of the contact-free time are left out."""
+    return {"max_alarm_time_pct": MAX_ALARM_TIME_PCT}
+
+
+@dataclass(frozen=True)
+class SplitOutcome:
+    """What the step of one split (:func:`_split_step`) hands to the stage: the split's ``results.json`` entry, its
+    tables, and its rows and results of the real-contact table."""
+
+    summary: dict
+    tables: list
+    push_rows: list
+    push_results: dict
+
+
+def _main_records(ctx, records: list[dict]) -> tuple[list[dict], list[str]]:
+    """The records the tables show (main group, first seed, base noise scale, the run's window) and the units of
+    them without detection scores that did not fail."""
+    cfg = ctx.cfg
+    recs = [r for r in records if r.get("group") == "main" and r.get("seed") == cfg["seeds"][0]
+            and r.get("noise_scale") == ctx.base_variant and r.get("window") == cfg["window"]]
+    missing = [f"{r['split']}/{r['task']}/{r['predictor']}" for r in recs
+               if "detection" not in r and r.get("status") != "failed"]
+    return recs, missing
+
+
+def _task_table(ctx, split: str, task: str, mine: list[dict], refs: tuple, sd: dict, n_joints: int,
+                n_contacts: int, rate: float) -> tuple[dict, dict] | None:
+    """The table of one split and task (its predictors' records ``mine``, then the reference detectors ``refs``:
+    ``(row name, result or None)``), written; ``(its entry in results' tables, its entry in the split's tasks)``,
+    None without rows."""
+    import pandas as pd
+
+    matched = sd["matched_rate_per_h"]
+    rows, rocs, traces = [], {}, {}
+    for r in mine:
+        det = r["detection"]
+        mae = (r.get("metrics") or {}).get("all", {}).get("sum_mae")
+        note = "" if r.get("status", "ok") == "ok" else str(r.get("status")).replace("_", " ")
+        rows.append(table_row(r["predictor"], det, n_joints, mae, matched_rate=matched, note=note))
+        if det.get("status") == "ok":
+            rocs[r["predictor"]], traces[r["predictor"]] = det["roc"], det["traces"]
+    for name, det in refs:
+        if det is not None:
+            rows.append(table_row(name, det, n_joints, None, "reference", matched_rate=matched))
+            if det.get("status") == "ok":
+                rocs[name], traces[name] = det["roc"], det["traces"]
+    if not rows:
+        return None
+    caption = (f"Collision detection, {split}, {task.replace('_', ' ')} task, thresholds for {rate:g} false "
+               f"alarm(s)/h set on the contact-free validation clips ({sd['val_hours'] * 60:.1f} min); "
+               f"{n_contacts} injected contacts, {sd['test_free_hours'] * 60:.1f} min contact-free "
+               f"test time; delays over detected contacts; 'detected @ <= {matched:.3g} FA/h measured': the "
+               "best point of the ROC whose false-alarm rate measured on the test set is at most the target or "
+               "one false alarm in the contact-free test time, whichever is larger (matched false alarms); "
+               f"min Jj = smallest torque from which every contact on joint j is detected — {ctx.dataset.label}")
+    stem = ctx.out / "tables" / f"detection_{split}_{task}"
+    files = _write(pd.DataFrame(rows).fillna(""), stem, caption)
+    entry = {"split": split, "task": task, "csv": str(stem.with_suffix(".csv").relative_to(ctx.out)),
+             "caption": caption, "files": files}
+    return entry, {"rows": rows, "roc": rocs, "traces": traces, "caption": caption}
+
+
+def _split_step(ctx, split: str, recs: list[dict], dc: dict) -> SplitOutcome:
+    """One split: the reference detectors scored, the split's summary, a table per task, the real-contact rows."""
+    s0 = ctx.base_variant
+    data = split_data(ctx, split, s0)
+    obs = observer_detection(ctx, split, s0) if dc["observer"]["enabled"] else None
+    orc = oracle_detection(ctx, split, s0)
+    inj = data.injection
+    sd: dict = {"contacts": [c.to_dict() for c in inj.contacts], "scale_nm": inj.scale_nm.tolist(),
+                "n_replicas": inj.n_replicas, "n_dropped": inj.n_dropped, "rate_hz": data.rate_hz,
+                "guard_samples": data.guard, "grace_samples": data.grace, "merge_samples": data.merge,
+                "val_hours": data.val.rows.hours, "test_free_hours": float(np.count_nonzero(data.free))
+                / data.rate_hz / 3600.0, "observer": obs, "oracle": orc, "tasks": {}}
+    tables, push_rows, push_results = [], [], {}
+    if obs is not None and obs.get("status") == "ok" and "contact_recordings" in obs:
+        push_results["observer"] = obs["contact_recordings"]
+        push_rows.append({**push_row(OBSERVER_ROW, obs["contact_recordings"], "reference"), "split": split})
+    rate = float(dc["false_alarms_per_h"])
+    sd["matched_rate_per_h"] = max(rate, 1.0 / sd["test_free_hours"]) if sd["test_free_hours"] > 0 else rate
+    for task in ctx.cfg["tasks"]:
+        mine = sorted((r for r in recs if r["split"] == split and r["task"] == task and "detection" in r),
+                      key=lambda r: r["predictor"])
+        for r in mine:
+            det = r["detection"]
+            if det.get("status") == "ok" and "contact_recordings" in det:
+                push_results.setdefault(task, {})[r["predictor"]] = det["contact_recordings"]
+                push_rows.append({**push_row(r["predictor"], det["contact_recordings"], task), "split": split})
+        done = _task_table(ctx, split, task, mine, ((OBSERVER_ROW, obs), (ORACLE_ROW, orc)), sd,
+                           data.test.y.shape[1], len(inj.contacts), rate)
+        if done is not None:
+            tables.append(done[0])
+            sd["tasks"][task] = done[1]
+    return SplitOutcome(summary=sd, tables=tables, push_rows=push_rows, push_results=push_results)
+
+
+def _contacts_table(ctx, rows: list[dict], results: dict, source: RealContacts, labels: dict | None) -> dict:
+    """The real-contact table (the recordings of ``source``, its label on it), written; its ``results.json``
+    entry."""
+    import pandas as pd
+
+    rec = source.recordings
+    caption = (f"Detection of {rec.title}, thresholds as in the contact tables; delay from the labelled onset; "
+               f"false alarms outside the episodes — {source.label}")
+    stem = ctx.out / "tables" / f"detection_{rec.table}"
+    files = _write(pd.DataFrame(rows).fillna(""), stem, caption)
+    return {"rows": rows, "results": results, "caption": caption, "label": source.label, "labels": labels,
+            "csv": str(stem.with_suffix(".csv").relative_to(ctx.out)), "files": files, "dataset": source.dataset}
 
 
 def detection_stage(ctx, records: list[dict]) -> dict:
     """Tables per split and task (predictors, observer, oracle) from the scored ``records`` (their ``detection``
-    scores), the real-contact push table; the results.json entry (the report's detection pages)."""
-    import pandas as pd
-
-    cfg = ctx.cfg
-    dc = detection_config(cfg)
-    label = ctx.dataset.label
-    tdir = ctx.out / "tables"
-    s0 = ctx.base_variant
-    seed0 = cfg["seeds"][0]
-    recs = [r for r in records if r.get("group") == "main" and r.get("seed") == seed0
-            and r.get("noise_scale") == s0 and r.get("window") == cfg["window"]]
-    missing = [f"{r['split']}/{r['task']}/{r['predictor']}" for r in recs
-               if "detection" not in r and r.get("status") != "failed"]
-    rate = float(dc["false_alarms_per_h"])
-    out: dict = {"label": label, "simulated": bool(ctx.dataset.simulated), "config": dc, "splits": {},
-                 "tables": [], "missing": missing, "false_alarms_per_h": rate}
+    scores), the real-contact table; the results.json entry (the report's detection pages)."""
+    dc = detection_config(ctx.cfg)
+    recs, missing = _main_records(ctx, records)
+    out: dict = {"label": ctx.dataset.label, "simulated": bool(ctx.dataset.simulated), "config": dc, "splits": {},
+                 "tables": [], "missing": missing, "false_alarms_per_h": float(dc["false_alarms_per_h"]),
+                 "detector": detector_settings()}
     push_rows: list[dict] = []
     push_results: dict = {}
-    for split in ctx.dataset.split_names(cfg):
-        data = split_data(ctx, split, s0)
-        n = data.test.y.shape[1]
-        obs = observer_detection(ctx, split, s0) if dc["observer"]["enabled"] else None
-        orc = oracle_detection(ctx, split, s0)
-        inj = data.injection
-        sd: dict = {"contacts": [c.to_dict() for c in inj.contacts], "scale_nm": inj.scale_nm.tolist(),
-                    "n_replicas": inj.n_replicas, "n_dropped": inj.n_dropped, "rate_hz": data.rate_hz,
-                    "guard_samples": data.guard, "grace_samples": data.grace, "merge_samples": data.merge,
-                    "val_hours": data.val.rows.hours, "test_free_hours": float(np.count_nonzero(data.free))
-                    / data.rate_hz / 3600.0, "observer": obs, "oracle": orc, "tasks": {}}
-        if obs is not None and obs.get("status") == "ok" and "ur10e_pushes" in obs:
-            push_results.setdefault(split, {})["observer"] = obs["ur10e_pushes"]
-            push_rows.append({**push_row("momentum observer", obs["ur10e_pushes"], "reference"), "split": split})
-        matched = max(rate, 1.0 / sd["test_free_hours"]) if sd["test_free_hours"] > 0 else rate
-        sd["matched_rate_per_h"] = matched
-        for task in cfg["tasks"]:
-            mine = sorted((r for r in recs if r["split"] == split and r["task"] == task and "detection" in r),
-                          key=lambda r: r["predictor"])
-            rows = []
-            rocs, traces = {}, {}
-            for r in mine:
-                det = r["detection"]
-                mae = (r.get("metrics") or {}).get("all", {}).get("sum_mae")
-                note = "" if r.get("status", "ok") == "ok" else str(r.get("status")).replace("_", " ")
-                rows.append(table_row(r["predictor"], det, n, mae, matched_rate=matched, note=note))
-                if det.get("status") == "ok":
-                    rocs[r["predictor"]] = det["roc"]
-                    traces[r["predictor"]] = det["traces"]
-                    if "ur10e_pushes" in det:
-                        push_results.setdefault(split, {}).setdefault(task, {})[r["predictor"]] = det["ur10e_pushes"]
-                        push_rows.append({**push_row(r["predictor"], det["ur10e_pushes"], task), "split": split})
-            for name, det, kind in (("momentum observer", obs, "reference"), ("oracle (noise-free torque)", orc,
-                                                                               "reference")):
-                if det is not None:
-                    rows.append(table_row(name, det, n, None, kind, matched_rate=matched))
-                    if det.get("status") == "ok":
-                        rocs[name] = det["roc"]
-                        traces[name] = det["traces"]
-            if not rows:
-                continue
-            df = pd.DataFrame(rows).fillna("")
-            caption = (f"Collision detection, {split}, {task.replace('_', ' ')} task, thresholds for {rate:g} false "
-                       f"alarm(s)/h set on the contact-free validation clips ({sd['val_hours'] * 60:.1f} min); "
-                       f"{len(inj.contacts)} injected contacts, {sd['test_free_hours'] * 60:.1f} min contact-free "
-                       f"test time; delays over detected contacts; 'detected @ <= {matched:.3g} FA/h measured': the "
-                       "best point of the ROC whose false-alarm rate measured on the test set is at most the target or "
-                       "one false alarm in the contact-free test time, whichever is larger (matched false alarms); "
-                       f"min Jj = smallest torque from which every contact on joint j is detected — {label}")
-            stem = tdir / f"detection_{split}_{task}"
-            files = _write(df, stem, caption)
-            out["tables"].append({"split": split, "task": task, "csv": str(stem.with_suffix(".csv").relative_to(
-                ctx.out)), "caption": caption, "files": files})
-            sd["tasks"][task] = {"rows": rows, "roc": rocs, "traces": traces, "caption": caption}
-        out["splits"][split] = sd
-    standalone = ur10e_observer_detection(ctx)
-    if standalone is not None:
+    for split in ctx.dataset.split_names(ctx.cfg):
+        step = _split_step(ctx, split, recs, dc)
+        out["splits"][split] = step.summary
+        out["tables"] += step.tables
+        push_rows += step.push_rows
+        if step.push_results:
+            push_results[split] = step.push_results
+    source = run_contacts(ctx)
+    labels = None if source is None else source.pushes.labels
+    ref = reference_observer_detection(ctx, dc)
+    if ref is not None:
+        source, standalone = ref
+        labels = standalone.get("labels")
         push_results["standalone_observer"] = standalone
-        push_rows.append({**push_row("momentum observer (UR10e model)", standalone, "reference"),
-                          "split": "UR10e excitation runs"})
-    if push_rows:
-        df = pd.DataFrame(push_rows).fillna("")
-        plabel = label if _contacts(ctx) is not None else standalone["label"]
-        caption = ("Detection of the labelled UR10e push episodes (collision/ recordings, labels: "
-                   "benchmark.detection.labels), thresholds as in the contact tables; delay from the labelled onset; "
-                   f"false alarms outside the episodes — {plabel}")
-        stem = tdir / "detection_ur10e_pushes"
-        files = _write(df, stem, caption)
-        labels = None
-        src = ctx.memo.get("detection_pushes") or {}
-        if src:
-            labels = next(iter(src.values())).labels
-        elif standalone is not None:
-            labels = standalone.get("labels")
-        out["ur10e"] = {"rows": push_rows, "results": push_results, "caption": caption, "label": plabel,
-                        "labels": labels, "csv": str(stem.with_suffix(".csv").relative_to(ctx.out)),
-                        "files": files}
+        push_rows.append({**push_row(source.recordings.reference_row, standalone, "reference"),
+                          "split": source.recordings.reference_runs})
+    if push_rows and source is not None:
+        out["contact_recordings"] = _contacts_table(ctx, push_rows, push_results, source, labels)
     return _clean(out)

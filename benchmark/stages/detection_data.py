@@ -1,6 +1,12 @@
 """The data the detection stage scores on (:mod:`benchmark.stages.detection`): per split the contact-free validation
-clips and the contact-injected test clips, aligned with the evaluated samples; the dataset's real contact recordings;
-the run's ``detection`` settings.
+clips and the contact-injected test clips, aligned with the evaluated samples; the observer's model identified on a
+split's training clips (:func:`observer_model`: the detector library only takes an identified model); the real
+contact recordings a dataset hands over (:meth:`~benchmark.datasets.base.Dataset.contact_recordings`): the run's
+dataset's (:func:`run_contacts`), or those of the dataset the configuration names for the observer-only reference
+row (``detection.reference_dataset``: :func:`reference_contacts`); the run's ``detection`` settings.
+
+Steps hand these over as typed values (:class:`SplitData`, :class:`RealContacts`); what is kept between calls in one
+process (:class:`DetectionCache`, on the context) is a cache only, recomputed from its key when absent.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from benchmark.datasets.base import ContactRecordings
 from benchmark.detection.contacts import ContactSpec, Injection, inject
 from benchmark.detection.detector import Rows, free_mask
 from benchmark.stages.windows import max_window
@@ -53,6 +60,23 @@ def _clean(obj):
     return obj
 
 
+@dataclass
+class DetectionCache:
+    """What the detection stage keeps between calls in one process (each entry recomputed from its key when
+    absent; never pickled with the context): split data, the last unit's windows, the observer models, the run's
+    contact recordings."""
+
+    splits: dict = field(default_factory=dict)  # (noise scale, split, settings) -> SplitData
+    windows: tuple | None = None  # (key, windows) of the last unit (units are enumerated data-major)
+    models: dict = field(default_factory=dict)  # (noise scale, split, observer settings) -> IdentifiedModel
+    contacts: dict = field(default_factory=dict)  # (rate, w_max) -> RealContacts | None
+
+
+def detection_cache(ctx) -> DetectionCache:
+    """The context's :class:`DetectionCache` (created on first use)."""
+    return ctx.memo.setdefault("detection", DetectionCache())
+
+
 # --- the data of a split: contact-free validation, contact-injected test --------------------------------------------
 @dataclass
 class SetData:
@@ -85,7 +109,7 @@ class SplitData:
 
 @dataclass
 class PushData:
-    """UR10e push recordings at the run's rate, their labels and evaluated rows (MEASURED)."""
+    """Real contact recordings at the rate they are scored at, their labels and evaluated rows."""
 
     clips: list
     rows: Rows
@@ -126,7 +150,7 @@ def split_data(ctx, split: str, noise_scale: float | None = None) -> SplitData:
     dc = detection_config(cfg)
     s = ctx.base_variant if noise_scale is None else float(noise_scale)
     key = (s, split, repr(dc))
-    cache = ctx.memo.setdefault("detection_splits", {})
+    cache = detection_cache(ctx).splits
     if key in cache:
         return cache[key]
     sp = ctx.splits[s][split]
@@ -146,25 +170,75 @@ def split_data(ctx, split: str, noise_scale: float | None = None) -> SplitData:
     free = free_mask(test.rows, inj.contacts, guard)
     data = SplitData(key=key, val=val, test=test, injection=inj, free=free, rate_hz=rate, w_max=w_max, guard=guard,
                      grace=grace, merge=merge)
-    data.pushes = _push_data(ctx, rate, w_max)
+    contacts = run_contacts(ctx)
+    data.pushes = None if contacts is None else contacts.pushes
     cache[key] = data
     return data
 
 
+# --- the observer's model -------------------------------------------------------------------------------------------
+def observer_model(robot, clips: list, oc: dict, cutoff_hz: float, max_samples: int | None = None, seed: int = 0):
+    """The model of the momentum observer (:mod:`benchmark.detection.observer` takes it identified): the
+    ``detection.observer`` method, friction and rotor inertia ``oc`` identified on raw ``clips`` (each prepared with
+    the zero-phase filter at ``cutoff_hz`` [Hz]); at most ``max_samples`` samples, a seeded random subset. Returns
+    the :class:`identification.identify.IdentifiedModel`."""
+    from benchmark.data.preprocess import prepare
+    from identification.identify import identify
+
+    preps = [prepare(c, filter="zero_phase", cutoff_hz=cutoff_hz) for c in clips]
+    q, qd, qdd, tau = (np.concatenate([getattr(p, a) for p in preps]) for a in ("q", "qd", "qdd", "tau"))
+    if max_samples is not None and q.shape[0] > max_samples:
+        idx = np.sort(np.random.default_rng(seed).choice(q.shape[0], size=int(max_samples), replace=False))
+        q, qd, qdd, tau = q[idx], qd[idx], qdd[idx], tau[idx]
+    return identify(robot, q, qd, qdd, tau, method=oc["method"], friction=oc["friction"],
+                    rotor_inertia=bool(oc["rotor_inertia"]))
+
+
 # --- real contact recordings ---------------------------------------------------------------------------------------
-#: the dataset whose contact recordings the observer alone is scored on when the run's dataset has none
-REFERENCE_CONTACTS = "ur10e"
+@dataclass(frozen=True)
+class RealContacts:
+    """Real contact recordings as the dataset ``dataset`` hands them over (:class:`~benchmark.datasets.base.
+    ContactRecordings`: clips, labels, how the tables name them), with the data's label and, for the run's own
+    dataset, their evaluated rows at the run's rate (``pushes``; None for a reference dataset's, prepared where they
+    are scored)."""
+
+    dataset: str
+    label: str
+    recordings: ContactRecordings
+    pushes: PushData | None = None
 
 
-def _contacts(ctx):
-    """The run's dataset's contact recordings at the run's rate (:meth:`~benchmark.datasets.base.Dataset.
-    contact_recordings`), loaded once; None when it has none or ``detection.ur10e_pushes`` is disabled."""
+def run_contacts(ctx) -> RealContacts | None:
+    """The run's dataset's contact recordings at the run's rate, prepared once per process; None when it has none
+    or ``detection.ur10e_pushes`` is disabled."""
     if not detection_config(ctx.cfg)["ur10e_pushes"]["enabled"]:
         return None
-    memo = ctx.memo.setdefault("contact_recordings", {})
-    if "run" not in memo:
-        memo["run"] = ctx.dataset.contact_recordings(ctx.cfg, ctx.dataset.rate_hz(ctx.cfg))
-    return memo["run"]
+    rate, w_max = float(ctx.dataset.rate_hz(ctx.cfg)), max_window(ctx.cfg)
+    cache = detection_cache(ctx).contacts
+    if (rate, w_max) not in cache:
+        rec = ctx.dataset.contact_recordings(ctx.cfg, rate)
+        cache[(rate, w_max)] = None if rec is None else RealContacts(
+            dataset=ctx.dataset.name, label=ctx.dataset.label, recordings=rec, pushes=_push_data_of(rec, rate, w_max))
+    return cache[(rate, w_max)]
+
+
+def reference_contacts(cfg: dict, dc: dict):
+    """``(dataset plugin, RealContacts at that dataset's rate)`` of the dataset ``detection.reference_dataset``
+    names, for the observer-only reference row of a run whose dataset has no recordings of its own; None when the
+    name is empty, ``detection.ur10e_pushes`` is disabled, or that dataset's data are absent."""
+    from benchmark import datasets
+
+    name = dc["reference_dataset"]
+    if not name or not dc["ur10e_pushes"]["enabled"]:
+        return None
+    ds = datasets.get(name)
+    try:
+        rec = ds.contact_recordings(cfg, ds.rate_hz(cfg))
+    except FileNotFoundError:
+        return None
+    if rec is None:
+        return None
+    return ds, RealContacts(dataset=ds.name, label=ds.label, recordings=rec)
 
 
 def _push_data_of(rec, rate_hz: float, w_max: int) -> PushData:
@@ -178,14 +252,3 @@ def _push_data_of(rec, rate_hz: float, w_max: int) -> PushData:
         (eps if e.onset_s - e.onset_jitter_s >= clips[k].t[w_max] else skipped).append(e)
     return PushData(clips=clips, rows=sd.rows, y=sd.y, episodes=eps, skipped=skipped, files=list(rec.files),
                     labels=rec.labels.to_dict())
-
-
-def _push_data(ctx, rate_hz: float, w_max: int) -> PushData | None:
-    rec = _contacts(ctx)
-    if rec is None:
-        return None
-    cache = ctx.memo.setdefault("detection_pushes", {})
-    key = (rate_hz, w_max)
-    if key not in cache:
-        cache[key] = _push_data_of(rec, rate_hz, w_max)
-    return cache[key]
