@@ -144,14 +144,18 @@ def _list(key: str, v: Any, allowed: list[str] | tuple[str, ...] | None = None, 
 
 def validate(cfg: dict) -> None:
     """Every value of the configuration, before any stage runs: types, ranges and names of each key
-    (:func:`benchmark.config_schema.check`), then what depends on other keys: predictors that support their task,
-    predictor options against the predictor's own parameters, the sweeps that are enabled, the split names and the
+    (:func:`benchmark.config_schema.check`), the executor's name, then what depends on other keys: predictors that
+    support their task, predictor options against the predictor's own parameters
+    (:func:`benchmark.config_schema.check_predictor_options`), the sweeps that are enabled, the split names and the
     dataset's own checks. Raises :class:`ConfigError` naming the key, the value and what is allowed."""
     from benchmark import datasets
     from benchmark.data.windows import TASKS
-    from learners.registry import REGISTRY, TASKS_OF, option_names
+    from benchmark.executors import EXECUTORS
+    from learners.registry import REGISTRY, TASKS_OF
 
     settings.check(cfg)
+    if cfg["executor"] not in EXECUTORS:  # not in the schema: the executors import what reads the schema
+        raise _bad("executor", cfg["executor"], "one of " + ", ".join(EXECUTORS))
     try:
         ds = datasets.get(cfg["dataset"])
     except ValueError as exc:
@@ -169,14 +173,7 @@ def validate(cfg: dict) -> None:
             raise ConfigError(f"config key 'predictors.{task}' must hold 'persistence': the honest floor of a "
                               "forecast table is always one of its rows")
     for name, opts in cfg["predictor_options"].items():
-        if name not in REGISTRY:
-            raise ConfigError(f"config key 'predictor_options.{name}': unknown predictor; valid: "
-                              f"{', '.join(REGISTRY)}")
-        valid = set(option_names(name)) - {"robot", "progress", "seed", "training"}
-        bad = sorted(set(opts) - valid)
-        if bad:
-            raise ConfigError(f"config key 'predictor_options.{name}': unknown option(s) {bad}; valid: "
-                              f"{sorted(valid)}")
+        settings.check_predictor_options(name, opts)
     for kind in ("window_sweep", "noise_sweep"):
         sw = cfg[kind]
         if not sw["enabled"]:

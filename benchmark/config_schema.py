@@ -5,22 +5,25 @@ parts of them (:func:`benchmark.config.load`), and ``benchmark/profiles/README.m
     python -m benchmark.config_schema --readme > benchmark/profiles/README.md   # (--check: exit 1 when it is stale)
 
 Value checks live here (types, ranges, names from the vocabularies of the modules that use them, e.g.
-:data:`learners.training.LR_SCHEDULES`); checks across sections (a predictor supports the task it is listed for, a
-sweep's task is one of the run's) and a dataset's own checks stay in :func:`benchmark.config.validate`.
+:data:`learners.training.LR_SCHEDULES`, and each predictor's options: :func:`check_predictor_options`), but the
+executor's name: :mod:`benchmark.executors` runs the units, which read this module (as the dataset plugins do), so
+this module imports nothing of it (no import cycle, ``tests/test_imports.py``). That name, checks across sections
+(a predictor supports the task it is listed for, a sweep's task is one of the run's) and a dataset's own checks
+stay in :func:`benchmark.config.validate`.
 
 The configuration a run consumes stays the plain JSON dict the user wrote, merged over :func:`defaults` (the unit
-cache key hashes it, so an integer stays an integer); the models only check it (:func:`check`).
+cache key hashes it, so an integer stays an integer); the models check it (:func:`check`) and give code that reads
+settings a typed, frozen view of it (:func:`view`: ``view(cfg, "twin").overrides.n_train``).
 """
 
 import copy
+import dataclasses
 import functools
-import inspect
 import json
-import re
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Any, get_args, get_origin
+from typing import Annotated, Any, get_args, get_origin, get_type_hints
 
 from pydantic import (
     AfterValidator,
@@ -36,6 +39,7 @@ from pydantic import (
 from pydantic import ValidationError as _ValidationError
 
 from benchmark.errors import ConfigError
+from learners import training as _library
 
 #: sections whose keys belong to another schema (twin fields, predictor options, other config keys): merged as
 #: objects by :func:`benchmark.config.load`, checked by their owner
@@ -175,12 +179,6 @@ def _tails() -> Any:
     return TAILS
 
 
-def _executors() -> Any:
-    from benchmark.executors import EXECUTORS
-
-    return EXECUTORS
-
-
 def _filters() -> Any:
     from benchmark.data.preprocess import FILTERS
 
@@ -216,8 +214,9 @@ def WindowLen() -> Any:  # noqa: N802
     return Annotated[StrictInt, AfterValidator(check), Expect(lambda: "an integer in {}..{}".format(*rng()))]
 
 
-def List(item: Any, nonempty: bool = True, length: int | None = None) -> Any:  # noqa: N802
-    """A JSON list of ``item`` (non-empty by default; ``length``: exactly that many)."""
+def List(item: Any, nonempty: bool = True, length: int | None = None, container: type = list) -> Any:  # noqa: N802
+    """A JSON list of ``item`` (non-empty by default; ``length``: exactly that many), validated to a ``list`` (or a
+    ``tuple``: ``container=tuple``)."""
     inner = _expect(item)
 
     def text() -> str:
@@ -227,7 +226,8 @@ def List(item: Any, nonempty: bool = True, length: int | None = None) -> Any:  #
                        f", each {words}" if words else "")
 
     lo = length or (1 if nonempty else 0)
-    return Annotated[list[item], Field(min_length=lo, max_length=length), Expect(text)]
+    tp = tuple[item, ...] if container is tuple else list[item]
+    return Annotated[tp, Field(min_length=lo, max_length=length), Expect(text)]
 
 
 Object = Annotated[dict[str, Any], Expect("an object")]
@@ -252,9 +252,10 @@ def _vocab(tp: Any) -> Vocab | None:
 
 
 class Section(BaseModel):
-    """A config section: unknown keys are refused; leaves are strictly typed (no '3' for 3, no 1 for true)."""
+    """A config section: unknown keys are refused; leaves are strictly typed (no '3' for 3, no 1 for true); a
+    validated instance (:func:`view`) is frozen."""
 
-    model_config = ConfigDict(extra="forbid", validate_default=False)
+    model_config = ConfigDict(extra="forbid", validate_default=False, frozen=True)
 
 
 def _f(default: Any, description: str) -> Any:
@@ -280,33 +281,67 @@ class Preprocess(Section):
         2.0, "low-pass cut-off of the velocity before differencing [Hz] (the paper's 2 Hz); a dataset may set its own")
 
 
-class Training(Section):
-    """Training of every learned unit (`learners/training.py`)."""
+#: the ``training`` defaults that differ from the library's (:class:`learners.training.Training`), with the reason:
+#: key -> (the benchmark's default, why). Every other ``training`` key that is a ``Training`` field takes the
+#: library's default, read from the dataclass (:func:`_library_field`), so each default is written once; the README
+#: row of a key listed here gives both values and the reason.
+TRAINING_DEFAULTS_DIFFER: dict[str, tuple[Any, str]] = {
+    "max_epochs": (150, "the paper profile's budget, within which every network unit of its run converged (one "
+                        "needed 103 epochs)"),
+    "epoch_windows": (16384, "a fixed draw per epoch, so an epoch's cost does not grow with the split"),
+    "n_threads": (1, "units run side by side, one worker per CPU"),
+    "progress": (False, "units train in parallel workers, whose bars would interleave"),
+}
 
-    max_epochs: Int(1) = _f(150, "epoch budget of a network; a unit that reaches it is *not converged*")
-    patience: Int(1) = _f(5, "epochs without a relative improvement of `min_rel_improvement` that stop training "
-                             "(converged)")
-    min_rel_improvement: Num(0.0) = _f(0.001, "the convergence margin (`learners/convergence.py`)")
-    lr: Num(0.0, strict_lo=True) = _f(0.001, "Adam learning rate")
-    batch_size: Int(1) = _f(512, "batch size (the paper's)")
-    max_train_windows: Int(1, null=True) = _f(None, "a fixed random subset of the training windows (null: all)")
-    epoch_windows: Int(1, null=True) = _f(16384, "windows drawn afresh per epoch (null: all)")
+
+def _library_field(name: str, description: str) -> Any:
+    """The field of ``training.<name>``, which is the :class:`learners.training.Training` field ``name`` (the same
+    meaning): its default is the library's, or the benchmark's from :data:`TRAINING_DEFAULTS_DIFFER`, then named
+    beside the library's with the reason."""
+    library = {f.name: f.default for f in dataclasses.fields(_library.Training)}[name]
+    if name not in TRAINING_DEFAULTS_DIFFER:
+        return _f(library, description)
+    value, why = TRAINING_DEFAULTS_DIFFER[name]
+    return _f(value, f"{description}; here {json.dumps(value)} where the library's `Training` has "
+                     f"{json.dumps(library)}: {why}")
+
+
+class Training(Section):
+    """Training of every learned unit (`learners/training.py`). The keys that are fields of its `Training` take the
+    library's defaults, except where a row gives the benchmark's own and why."""
+
+    max_epochs: Int(1) = _library_field("max_epochs", "epoch budget of a network; a unit that reaches it is *not "
+                                                      "converged*")
+    patience: Int(1) = _library_field("patience", "epochs without a relative improvement of `min_rel_improvement` "
+                                                  "that stop training (converged)")
+    min_rel_improvement: Num(0.0) = _library_field("min_rel_improvement",
+                                                   "the convergence margin (`learners/convergence.py`)")
+    lr: Num(0.0, strict_lo=True) = _library_field("lr", "Adam learning rate")
+    batch_size: Int(1) = _library_field("batch_size", "batch size (the paper's)")
+    max_train_windows: Int(1, null=True) = _library_field(
+        "max_train_windows", "a fixed random subset of the training windows (null: all)")
+    epoch_windows: Int(1, null=True) = _library_field("epoch_windows", "windows drawn afresh per epoch (null: all)")
     max_val_windows: Int(1, null=True) = _f(8192, "validation windows (evenly strided subset) used for early "
                                                   "stopping (null: all)")
-    lr_schedule: OneOf(_lr_schedules) = _f(
-        "plateau", "`plateau` (halve on a plateau), `onecycle`, `none`")
-    train_mode: OneOf(_train_modes) = _f(
-        "auto", "`auto` (sequence mode where the network sees only its window: receptive field <= window, all "
-                "training windows used; else windowed), `window`, `sequence` (refused where it would not be the same "
-                "model); see `learners/sequence.py`")
-    n_threads: Int(1, null=True) = _f(
-        1, "BLAS, OpenMP and torch threads per unit and for the driver's stages (pinned with threadpoolctl under every "
-           "executor, whatever `OPENBLAS_NUM_THREADS` says; part of the unit key)")
-    device: OneOf(_devices) = _f(
-        "cpu", "`cpu`, `cuda` or `auto` (cuda when available); CPU results are deterministic")
-    progress: Bool = _f(False, "a per-epoch progress bar per unit")
+    lr_schedule: OneOf(_lr_schedules) = _library_field(
+        "lr_schedule", "`plateau` (halve on a plateau), `onecycle`, `none`")
+    train_mode: OneOf(_train_modes) = _library_field(
+        "train_mode", "`auto` (sequence mode where the network sees only its window: receptive field <= window, all "
+                      "training windows used; else windowed), `window`, `sequence` (refused where it would not be "
+                      "the same model); see `learners/sequence.py`")
+    n_threads: Int(1, null=True) = _library_field(
+        "n_threads", "BLAS, OpenMP and torch threads per unit and for the driver's stages (pinned with threadpoolctl "
+                     "under every executor, whatever `OPENBLAS_NUM_THREADS` says; part of the unit key)")
+    device: OneOf(_devices) = _library_field(
+        "device", "`cpu`, `cuda` or `auto` (cuda when available); CPU results are deterministic")
+    progress: Bool = _library_field("progress", "a per-epoch progress bar per unit")
     max_identification_samples: Int(100, null=True) = _f(
         40000, "samples the classical predictors identify on (a fixed random subset; null: all)")
+
+
+#: the ``training`` keys that are :class:`learners.training.Training` fields (mapped onto it by
+#: :func:`learners.training.split_options`), in the section's order
+LIBRARY_TRAINING_KEYS = tuple(k for k in Training.model_fields if k in _library.Training.field_names())
 
 
 class Twin(Section):
@@ -499,6 +534,9 @@ class Detection(Section):
         [0.1, 10.0, 25], "ROC sweep: thresholds x geomspace(lo, hi, n)")
     trace_pre_s: Num(0.0) = _f(1.0, "time before a contact in its trace [s]")
     trace_post_s: Num(0.0) = _f(1.0, "time after a contact in its trace [s]")
+    reference_dataset: Str = _f(
+        "ur10e", "the dataset whose real contact recordings the momentum observer alone is scored on when the run's "
+                 "dataset has none (a dataset name; `\"\"`: none)")
     contacts: Contacts = _sec(Contacts, Contacts.__doc__)
     observer: Observer = _sec(Observer, Observer.__doc__)
     ur10e_pushes: Ur10ePushes = _sec(Ur10ePushes, Ur10ePushes.__doc__)
@@ -535,7 +573,7 @@ class Settings(Section):
     profile: Str = _f("paper", "name written into the results")
     dataset: Annotated[StrictStr, Expect("a dataset plugin name (`twin`, `ur10e`) or a dataset folder")] = _f(
         "twin", "a dataset plugin (`twin`, `ur10e`) or a dataset folder (see docs/datasets.md)")
-    executor: OneOf(_executors) = _f(
+    executor: Annotated[StrictStr, Expect("an executor name (`benchmark.executors.EXECUTORS`)")] = _f(
         "local", "`serial` (one process), `local` (a process pool, one worker per CPU, 1 torch thread each) or `ray`")
     ray: Ray = _sec(Ray, Ray.__doc__)
     seeds: List(Int(0)) = _f([0, 1, 2], "training seeds of every learned unit (spread over seeds is reported)")
@@ -580,40 +618,72 @@ class Settings(Section):
 TWIN_OWN = ("seed", "noise_scale")
 
 
-def _twin_type(annotation: str) -> Any:
-    """The value type of a ``TwinConfig`` field from its annotation (``int``, ``float``, ``bool``,
-    ``tuple[float, ...]``, ``tuple[int, int]``, ...); an annotation not listed here is not checked (Any)."""
-    a = annotation.replace(" ", "")
-    scalar = {"int": Int(), "float": Num(), "bool": Bool}
-    if a in scalar:
-        return scalar[a]
-    m = re.fullmatch(r"tuple\[(int|float),\.\.\.\]", a)
-    if m:
-        return List(scalar[m.group(1)])
-    m = re.fullmatch(r"tuple\[((?:int|float)(?:,(?:int|float))*)\]", a)
-    if m:
-        items = m.group(1).split(",")
-        if len(set(items)) == 1:
-            return List(scalar[items[0]], length=len(items))
-    return Any
+#: a number of a twin field: an integer stays an integer (the twin's cache key hashes the values as written, and
+#: :class:`~benchmark.data.twin.TwinConfig` has always been given them so)
+_TwinNum = Annotated[StrictInt | StrictFloat, AfterValidator(_not_nan), Expect("a number")]
+
+
+def _twin_type(tp: Any, name: str) -> Any:
+    """The value type of ``TwinConfig`` field ``name`` from its type: ``int``, ``float`` (an integer accepted and
+    kept), ``bool``, ``str``, and tuples of one of them (``tuple[float, ...]``: a non-empty JSON list;
+    ``tuple[int, int]``: a JSON list of 2), validated to a tuple. Another type raises ``TypeError``: a new kind of
+    twin field says here what JSON it takes, rather than going unchecked."""
+    scalar = {int: Int(), float: _TwinNum, bool: Bool, str: Str}
+    if tp in scalar:
+        return scalar[tp]
+    args = get_args(tp)
+    if get_origin(tp) is tuple and args:
+        if len(args) == 2 and args[1] is Ellipsis and args[0] in scalar:
+            return List(scalar[args[0]], container=tuple)
+        if args[0] in scalar and all(a is args[0] for a in args):
+            return List(scalar[args[0]], length=len(args), container=tuple)
+    raise TypeError(f"TwinConfig.{name}: type {tp!r} has no JSON form in twin.overrides (benchmark/config_schema.py "
+                    "_twin_type)")
 
 
 @functools.lru_cache(maxsize=1)
 def twin_overrides_model() -> type[BaseModel]:
     """A model of ``twin.overrides``: every field of :class:`benchmark.data.twin.TwinConfig` but :data:`TWIN_OWN`,
-    optional, typed like the field, described by the comment beside it in the source (read on first use)."""
+    optional, typed from the field's type (``typing.get_type_hints``), described by its ``metadata["doc"]`` (built
+    on first use: the twin module is not imported before)."""
     from dataclasses import fields
 
     from benchmark.data.twin import TwinConfig
 
-    notes = dict(re.findall(r"^\s+(\w+):[^#\n]*#\s*(.*)$", inspect.getsource(TwinConfig), flags=re.M))
-    spec: dict[str, Any] = {}
-    for f in fields(TwinConfig):
-        if f.name in TWIN_OWN:
-            continue
-        tp = _twin_type(f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type)))
-        spec[f.name] = (tp, Field(default=None, description=notes.get(f.name, "")))
+    hints = get_type_hints(TwinConfig)
+    spec: dict[str, Any] = {
+        f.name: (_twin_type(hints[f.name], f.name), Field(default=None, description=f.metadata.get("doc", "")))
+        for f in fields(TwinConfig) if f.name not in TWIN_OWN}
     return create_model("TwinOverrides", __base__=Section, __doc__=TwinConfig.__doc__, **spec)
+
+
+@functools.lru_cache(maxsize=1)
+def _typed_models() -> dict[str | None, type[BaseModel]]:
+    """The models :func:`view` validates with: the ``twin`` section (and the whole configuration) with
+    ``twin.overrides`` typed by :func:`twin_overrides_model`, every other section as declared above."""
+    twin = create_model("TwinSettings", __base__=Twin, __doc__=Twin.__doc__,
+                        overrides=(twin_overrides_model(), Field(default_factory=twin_overrides_model(),
+                                                                 description=Twin.model_fields["overrides"].description)))
+    whole = create_model("TypedSettings", __base__=Settings, __doc__=Settings.__doc__,
+                         twin=(twin, Field(default_factory=twin, description=Twin.__doc__)))
+    return {None: whole, "twin": twin}
+
+
+def view(cfg: dict, section: str | None = None) -> BaseModel:
+    """The configuration ``cfg`` (or its ``section``, e.g. ``"twin"``) as a validated, frozen model for code that
+    reads settings: attributes instead of string paths and ``.get`` fallbacks, each value of its declared type
+    (numbers as floats; ``twin.overrides`` a model of the ``TwinConfig`` fields, tuples where those are tuples, only
+    the keys the user set in ``model_fields_set``). Reading only: the configuration a run hashes stays the plain
+    dict. A value the models refuse raises :class:`ConfigError` as :func:`check` does."""
+    models = _typed_models()
+    model = models[section] if section in models else (
+        Settings if section is None else _section(Settings.model_fields[section].annotation))
+    data = cfg if section is None else cfg[section]
+    try:
+        return model.model_validate(data)
+    except _ValidationError:
+        check(data, model, prefix="" if section is None else section + ".")
+        raise
 
 
 # --- defaults and checks --------------------------------------------------------------------------------------------
@@ -688,6 +758,26 @@ def check(cfg: dict, model: type[BaseModel] = Settings, prefix: str = "") -> Non
         raise ConfigError(f"config key {prefix + key!r} = {_value_at(cfg, key)!r}: expected {_words(tp)}") from None
 
 
+#: predictor parameters each unit sets itself (:func:`benchmark.stages.units.run_unit`), so never
+#: ``predictor_options``: ``training`` is given as its fields (the ``training`` section, or flat options)
+RUN_SET_OPTIONS = ("robot", "progress", "seed", "training")
+
+
+def check_predictor_options(name: str, options: dict) -> None:
+    """The one check of ``predictor_options.<name>``: ``name`` is a registered predictor and every option is one of
+    its parameters or :class:`learners.training.Training` fields (:func:`learners.registry.option_names`), but
+    :data:`RUN_SET_OPTIONS`. Run by :func:`benchmark.config.validate` on the section and by
+    :func:`benchmark.stages.units.predictor_options` on each unit's."""
+    from learners.registry import REGISTRY, option_names
+
+    if name not in REGISTRY:
+        raise ConfigError(f"config key 'predictor_options.{name}': unknown predictor; valid: {', '.join(REGISTRY)}")
+    valid = set(option_names(name)) - set(RUN_SET_OPTIONS)
+    bad = sorted(set(options) - valid)
+    if bad:
+        raise ConfigError(f"config key 'predictor_options.{name}': unknown option(s) {bad}; valid: {sorted(valid)}")
+
+
 # --- the README -----------------------------------------------------------------------------------------------------
 README_HEAD = """# Configuration keys
 
@@ -731,9 +821,9 @@ def _twin_rows() -> list[str]:
 
     model = twin_overrides_model()
     rows = ["", "## `twin.overrides`", "",
-            "The fields of `TwinConfig` (`benchmark/data/twin.py`, read from it) but " +
-            ", ".join(f"`{k}`" for k in TWIN_OWN) + " (`twin.*` above); the meaning is the comment beside each "
-            "field there.", "", "| key | type | default | meaning |", "|---|---|---|---|"]
+            "The fields of `TwinConfig` (`benchmark/data/twin.py`: the model is built from the dataclass's fields "
+            "and types) but " + ", ".join(f"`{k}`" for k in TWIN_OWN) + " (`twin.*` above); the meaning is each "
+            "field's `doc` there.", "", "| key | type | default | meaning |", "|---|---|---|---|"]
     for f in fields(TwinConfig):
         if f.name not in model.model_fields:
             continue

@@ -47,6 +47,9 @@ class Training:
       or ``"sequence"``; ``device``: ``"cpu"`` (deterministic), ``"cuda"`` or ``"auto"``.
     * ``n_threads``: BLAS and torch threads during ``fit`` (None: the CPUs this process may use); ``progress``: a
       tqdm bar on stderr.
+
+    These defaults are the only ones written: the benchmark's ``training`` section reads them from here, and lists
+    the few it sets otherwise with the reason (``TRAINING_DEFAULTS_DIFFER`` in ``benchmark/config_schema.py``).
     """
 
     max_epochs: int = 100

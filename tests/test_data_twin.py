@@ -135,3 +135,18 @@ def test_profile_is_smooth_and_reaches_target():
     dt = t[1] - t[0]
     np.testing.assert_allclose(np.gradient(s, dt), sd, atol=1e-3)
     np.testing.assert_allclose(np.gradient(sd, dt), sdd, atol=5e-3)
+
+
+def test_every_twin_field_has_a_doc_and_a_resolvable_type():
+    """The ``twin.overrides`` model reads each field's type and ``metadata["doc"]`` (no source text): every field
+    the overrides may set has both."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(twin.TwinConfig)
+    for f in dataclasses.fields(twin.TwinConfig):
+        assert f.name in hints
+        if f.name != "seed":
+            assert f.metadata.get("doc"), f.name
+    assert twin.TwinConfig().key() == twin.TwinConfig(**{f.name: f.default for f in
+                                                          dataclasses.fields(twin.TwinConfig)}).key()

@@ -118,6 +118,9 @@ def test_choices_are_the_vocabularies_of_their_modules() -> None:
         settings.check(_with("executor", v))
     with pytest.raises(ConfigError, match="one of " + ", ".join(LR_SCHEDULES)):
         settings.check(_with("training.lr_schedule", "cosine"))
+    # the executor's name is checked by config.validate (the schema imports nothing of the executors)
+    with pytest.raises(ConfigError, match="config key 'executor' = 'cluster': expected one of " + ", ".join(EXECUTORS)):
+        config.load("quick", None, ["executor=cluster"])
 
 
 def test_unknown_keys_are_refused_by_the_models_too() -> None:
@@ -161,3 +164,84 @@ def test_twin_overrides_model_follows_the_dataclass() -> None:
     assert set(model.model_fields) == {f.name for f in fields(TwinConfig)} - set(settings.TWIN_OWN)
     cfg = config.load("quick", None, ["twin.overrides.rate_hz=12", "twin.overrides.fc=[1, 2, 3, 4, 5, 6.5]"])
     assert cfg["twin"]["overrides"]["rate_hz"] == 12 and cfg["twin"]["overrides"]["fc"] == [1, 2, 3, 4, 5, 6.5]
+    t = settings.view(cfg, "twin")
+    assert t.overrides.rate_hz == 12 and type(t.overrides.rate_hz) is int  # as written: the twin key hashes it
+    assert t.overrides.fc == (1, 2, 3, 4, 5, 6.5) and t.overrides.test_samples == (400, 500)
+
+
+def test_twin_overrides_model_is_built_from_the_field_types() -> None:
+    """Each ``twin.overrides`` key takes its ``TwinConfig`` field's type (from the dataclass, not its source text),
+    the default of every field passes as JSON, the description is the field's ``doc``, and a field type with no
+    JSON form is refused when the model is built (not left unchecked)."""
+    from dataclasses import fields
+
+    from benchmark.data.twin import TwinConfig
+
+    model = settings.twin_overrides_model()
+    defaults = {f.name: f.default for f in fields(TwinConfig) if f.name in model.model_fields}
+    as_json = json.loads(json.dumps(defaults))
+    assert model.model_validate(as_json).model_dump() == defaults  # tuples back as tuples
+    for f in fields(TwinConfig):
+        if f.name in model.model_fields:
+            assert model.model_fields[f.name].description == f.metadata["doc"] != ""
+    with pytest.raises(TypeError, match="TwinConfig.x: type"):
+        settings._twin_type(dict[str, int], "x")
+    with pytest.raises(ConfigError, match=r"accel_frac' = \[0.5, 1.0, 2.0\]: expected a JSON list of 2"):
+        config.load("quick", None, ["twin.overrides.accel_frac=[0.5, 1.0, 2.0]"])
+
+
+def test_view_is_typed_and_frozen_and_the_run_keeps_the_dict() -> None:
+    import pydantic
+
+    cfg = config.load("quick", None, ["training.lr=1"])
+    before = json.dumps(cfg)
+    v = settings.view(cfg)
+    assert v.training.max_epochs == 6 and v.split_options.val_by == "clip" and v.twin.overrides.n_train == 48
+    assert v.twin.overrides.model_fields_set == set(cfg["twin"]["overrides"])
+    with pytest.raises(pydantic.ValidationError, match="frozen"):
+        v.training.max_epochs = 9
+    assert settings.view(cfg, "noise_sweep").scales == [1.0, 6.0]
+    assert json.dumps(cfg) == before and type(cfg["training"]["lr"]) is int
+    cfg["twin"]["overrides"]["rate_hz"] = "x"
+    with pytest.raises(ConfigError, match="config key 'twin.overrides.rate_hz' = 'x': expected a number"):
+        settings.view(cfg, "twin")
+
+
+def test_training_defaults_are_the_library_s_but_where_the_table_says_why() -> None:
+    """One place per training default: a ``training`` key that is a :class:`learners.training.Training` field has
+    the library's default, unless :data:`TRAINING_DEFAULTS_DIFFER` gives the benchmark's own (it must differ, and
+    the README row names both); the unit key's training keys are derived from the same fields."""
+    from dataclasses import fields
+
+    from benchmark.stages.units import OUTSIDE_KEY, TRAINING_KEYS
+    from learners.training import Training
+
+    library = {f.name: f.default for f in fields(Training)}
+    section = settings.Training.model_fields
+    assert settings.LIBRARY_TRAINING_KEYS == tuple(k for k in section if k in library)
+    assert set(settings.TRAINING_DEFAULTS_DIFFER) <= set(settings.LIBRARY_TRAINING_KEYS)
+    text = README.read_text()
+    for key in settings.LIBRARY_TRAINING_KEYS:
+        if key in settings.TRAINING_DEFAULTS_DIFFER:
+            value, why = settings.TRAINING_DEFAULTS_DIFFER[key]
+            assert section[key].default == value != library[key] and why
+            assert f"the library's `Training` has {json.dumps(library[key])}: {why}" in text
+        else:
+            assert section[key].default == library[key] and type(section[key].default) is type(library[key]), key
+    assert TRAINING_KEYS == tuple(k for k in settings.LIBRARY_TRAINING_KEYS if k not in OUTSIDE_KEY)
+    assert "progress" not in TRAINING_KEYS and "max_val_windows" not in TRAINING_KEYS
+
+
+def test_one_predictor_option_check_for_the_config_and_the_units() -> None:
+    from benchmark.stages.units import predictor_options
+
+    cfg = config.load("quick")
+    cfg["predictor_options"] = {"cnn_tcn": {"chanels": 8}}
+    with pytest.raises(ConfigError) as a:
+        config.validate(cfg)
+    with pytest.raises(ConfigError) as b:
+        predictor_options(cfg, "cnn_tcn")
+    assert str(a.value) == str(b.value) and "unknown option(s) ['chanels']" in str(a.value)
+    cfg["predictor_options"] = {"cnn_tcn": {"seed": 3}}  # set by each unit, never an option
+    with pytest.raises(ConfigError, match="unknown option"):
+        predictor_options(cfg, "cnn_tcn")

@@ -86,45 +86,53 @@ GROUPS = {"A": ((5.0, 20.0), (0.0, 4.0)), "B": ((5.0, 70.0), (0.0, 0.8)), "C": (
           "O": ((20.0, 70.0), (0.8, 3.6))}
 
 
+def _doc(default, doc: str):
+    """A :class:`TwinConfig` field with its meaning and unit (``metadata["doc"]``): the description of
+    ``twin.overrides.<field>`` in the config models and ``benchmark/profiles/README.md``."""
+    return field(default=default, metadata={"doc": doc})
+
+
 @dataclass(frozen=True)
 class TwinConfig:
-    """Everything that defines a twin dataset (its hash keys the cache). Units in the field comments."""
+    """Everything that defines a twin dataset (its hash keys the cache). Each field's meaning and unit is its
+    ``metadata["doc"]``; its type annotation is what ``twin.overrides`` accepts for it (:mod:`benchmark.config_schema`
+    builds that model from these fields and types)."""
 
     seed: int = 0
-    n_train: int = 91  # training clips (each of the paper's three sets gets >= 15 of them)
-    n_test: int = 91  # test clips
-    train_samples: int = 10_000  # samples per training clip
-    test_samples: tuple[int, int] = (2_000, 3_000)  # uniform range of a test clip's length
-    rate_hz: float = 24.0  # sample rate [Hz]
-    noise_scale: float = 1.0  # multiplies the current (and velocity) noise; sweeps use 1, 3, 6
-    low_load_gain: float = 1.0  # noise at zero current is (1 + gain) / 1 x the high-current noise
-    param_seed: int = 2024  # draws the true parameters
-    mass_dev: float = 0.15  # relative
-    com_dev: float = 0.02  # m per axis
-    inertia_dev: float = 0.25  # relative
-    rotor_dev: float = 0.10  # relative
-    fc: tuple[float, ...] = (4.5, 5.0, 3.5, 1.0, 1.0, 1.0)  # Coulomb [Nm]
-    stribeck_ratio: float = 1.4  # fs / fc
-    vs: float = 0.05  # Stribeck velocity [rad/s]
-    fv: tuple[float, ...] = (7.0, 7.0, 4.5, 1.0, 1.0, 1.2)  # viscous [Nm s/rad]
-    mu_load: float = 0.05  # load-dependent Coulomb, fraction of |tau_rb + tau_rotor| (gear efficiency ~0.95)
-    friction_eps: float = 0.005  # rad/s, tanh smoothing of sign(qd)
-    thermal_drift: float = 0.25  # cold friction is (1 + drift) x warm
-    thermal_tau_s: float = 900.0  # s
-    ripple_nm: tuple[float, ...] = (0.35, 0.35, 0.25, 0.05, 0.04, 0.03)  # 2 K2 q harmonic [Nm] at no load
-    ripple_out_nm: tuple[float, ...] = (0.25, 0.25, 0.2, 0.03, 0.03, 0.02)  # once per output revolution [Nm]
-    encoder_counts: int = 4096  # per motor revolution
-    velocity_window_s: float = 0.004  # s, the drive's velocity estimate window (sets its quantisation)
-    velocity_noise: float = 0.002  # rad/s std at noise_scale 1
-    adc_bits: int = 12  # current ADC resolution [bits] over +- tau_max / (K1 K2)
-    q_range: tuple[float, ...] = (3.0, 0.6, 1.5, 3.0, 2.0, 3.0)  # rad, targets within +- this (and the limits)
-    max_step: tuple[float, ...] = (1.6, 1.2, 1.4, 2.0, 2.0, 2.0)  # rad, largest move per segment
-    accel_frac: tuple[float, float] = (0.5, 1.0)  # per-clip peak acceleration / (accel_scale qdd_max)
-    accel_scale: tuple[float, ...] = (1.0, 0.4, 0.5, 0.25, 0.5, 1.0)  # per-joint share of qdd_max planned
-    payload_accel_derate: float = 0.5  # accel limits x (1 - derate payload / 5 kg), as cobot controllers do
-    payload_com_offset: float = 0.03  # m, largest radial offset of a payload's COM from the flange axis
-    rest_s: tuple[float, float] = (0.2, 3.0)  # rest between moves [s]
-    keep_components: bool = False  # keep tau_rb, tau_rotor, tau_friction, tau_ripple, qdd_true in clip.extra
+    n_train: int = _doc(91, "training clips (each of the paper's three sets gets >= 15 of them)")
+    n_test: int = _doc(91, "test clips")
+    train_samples: int = _doc(10_000, "samples per training clip")
+    test_samples: tuple[int, int] = _doc((2_000, 3_000), "uniform range of a test clip's length")
+    rate_hz: float = _doc(24.0, "sample rate [Hz]")
+    noise_scale: float = _doc(1.0, "multiplies the current (and velocity) noise; sweeps use 1, 3, 6")
+    low_load_gain: float = _doc(1.0, "noise at zero current is (1 + gain) / 1 x the high-current noise")
+    param_seed: int = _doc(2024, "draws the true parameters")
+    mass_dev: float = _doc(0.15, "relative")
+    com_dev: float = _doc(0.02, "m per axis")
+    inertia_dev: float = _doc(0.25, "relative")
+    rotor_dev: float = _doc(0.10, "relative")
+    fc: tuple[float, ...] = _doc((4.5, 5.0, 3.5, 1.0, 1.0, 1.0), "Coulomb [Nm]")
+    stribeck_ratio: float = _doc(1.4, "fs / fc")
+    vs: float = _doc(0.05, "Stribeck velocity [rad/s]")
+    fv: tuple[float, ...] = _doc((7.0, 7.0, 4.5, 1.0, 1.0, 1.2), "viscous [Nm s/rad]")
+    mu_load: float = _doc(0.05, "load-dependent Coulomb, fraction of |tau_rb + tau_rotor| (gear efficiency ~0.95)")
+    friction_eps: float = _doc(0.005, "rad/s, tanh smoothing of sign(qd)")
+    thermal_drift: float = _doc(0.25, "cold friction is (1 + drift) x warm")
+    thermal_tau_s: float = _doc(900.0, "s")
+    ripple_nm: tuple[float, ...] = _doc((0.35, 0.35, 0.25, 0.05, 0.04, 0.03), "2 K2 q harmonic [Nm] at no load")
+    ripple_out_nm: tuple[float, ...] = _doc((0.25, 0.25, 0.2, 0.03, 0.03, 0.02), "once per output revolution [Nm]")
+    encoder_counts: int = _doc(4096, "per motor revolution")
+    velocity_window_s: float = _doc(0.004, "s, the drive's velocity estimate window (sets its quantisation)")
+    velocity_noise: float = _doc(0.002, "rad/s std at noise_scale 1")
+    adc_bits: int = _doc(12, "current ADC resolution [bits] over +- tau_max / (K1 K2)")
+    q_range: tuple[float, ...] = _doc((3.0, 0.6, 1.5, 3.0, 2.0, 3.0), "rad, targets within +- this (and the limits)")
+    max_step: tuple[float, ...] = _doc((1.6, 1.2, 1.4, 2.0, 2.0, 2.0), "rad, largest move per segment")
+    accel_frac: tuple[float, float] = _doc((0.5, 1.0), "per-clip peak acceleration / (accel_scale qdd_max)")
+    accel_scale: tuple[float, ...] = _doc((1.0, 0.4, 0.5, 0.25, 0.5, 1.0), "per-joint share of qdd_max planned")
+    payload_accel_derate: float = _doc(0.5, "accel limits x (1 - derate payload / 5 kg), as cobot controllers do")
+    payload_com_offset: float = _doc(0.03, "m, largest radial offset of a payload's COM from the flange axis")
+    rest_s: tuple[float, float] = _doc((0.2, 3.0), "rest between moves [s]")
+    keep_components: bool = _doc(False, "keep tau_rb, tau_rotor, tau_friction, tau_ripple, qdd_true in clip.extra")
 
     def key(self) -> dict:
         """The config as a JSON-serialisable dict (``keep_components`` included)."""

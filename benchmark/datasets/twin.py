@@ -6,6 +6,7 @@ import logging
 
 import numpy as np
 
+from benchmark.config_schema import view
 from benchmark.data.store import config_hash
 from benchmark.datasets.base import Dataset, IdentificationRuns, PayloadPair
 from benchmark.errors import ConfigError
@@ -27,14 +28,17 @@ class TwinDataset(Dataset):
         return "SIMULATED data (CURA6 twin)"
 
     def twin_config(self, cfg: dict, noise_scale: float | None = None):
-        """The :class:`~benchmark.data.twin.TwinConfig` of the run (``twin.overrides`` keys and types are checked
-        by :mod:`benchmark.config_schema`; values the config itself refuses raise :class:`ConfigError`)."""
+        """The :class:`~benchmark.data.twin.TwinConfig` of the run, from the typed ``twin`` section
+        (:func:`benchmark.config_schema.view`: ``twin.overrides`` is a model of the ``TwinConfig`` fields, each value
+        of its field's type, tuples included; the fields the user set are given, values as written); values the
+        ``TwinConfig`` itself refuses raise :class:`ConfigError`."""
         from benchmark.data.twin import TwinConfig
 
-        over = {k: tuple(v) if isinstance(v, list) else v for k, v in cfg["twin"]["overrides"].items()}
-        scale = float(cfg["twin"]["noise_scale"] if noise_scale is None else noise_scale)
+        tw = view(cfg, "twin")
+        over = tw.overrides.model_dump(include=tw.overrides.model_fields_set)
+        scale = float(tw.noise_scale if noise_scale is None else noise_scale)
         try:
-            return TwinConfig(seed=cfg["twin"]["seed"], noise_scale=scale, **over)
+            return TwinConfig(seed=tw.seed, noise_scale=scale, **over)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"twin.overrides {over}: {exc}") from exc
 
@@ -57,10 +61,8 @@ class TwinDataset(Dataset):
         return cura6()
 
     def variants(self, cfg: dict) -> list[float]:
-        scales = [self.base_variant(cfg)]
-        if cfg["noise_sweep"]["enabled"]:
-            scales += [float(s) for s in cfg["noise_sweep"]["scales"]]
-        return sorted(set(scales))
+        sweep = view(cfg, "noise_sweep")
+        return sorted({self.base_variant(cfg), *(sweep.scales if sweep.enabled else ())})
 
     def split_names(self, cfg: dict) -> list[str]:
         return list(cfg["splits"])
@@ -84,14 +86,14 @@ class TwinDataset(Dataset):
 
         tc = self.twin_config(cfg, scale)
         clips = load_twin(tc)
-        so = cfg["split_options"]
-        sp = paper_splits(clips, n_train=so["n_train"], n_test=so["n_test"], by=so["val_by"])
+        so = view(cfg, "split_options")
+        sp = paper_splits(clips, n_train=so.n_train, n_test=so.n_test, by=so.val_by)
         splits = {k: v for k, v in sp.items() if k in cfg["splits"]}
         logger.info(f"twin x{scale:g} noise: {len(clips)} clips (SIMULATED); "
                     + "; ".join(v.describe() for v in splits.values()))
         if scale == self.base_variant(cfg):
             self._clips, self._tc = clips, tc
-        return splits, config_hash({"twin": tc.key(), "split": so})
+        return splits, config_hash({"twin": tc.key(), "split": cfg["split_options"]})  # the values as written
 
     def extra_training_clips(self, cfg: dict, split, n: int) -> list:
         """``n`` training clips of ``split``'s set beyond its own: the twin's eligible training clips the split did
@@ -118,7 +120,7 @@ class TwinDataset(Dataset):
         return clip.extra.get("tau_true")
 
     def base_variant(self, cfg: dict) -> float:
-        return float(cfg["twin"]["noise_scale"])
+        return view(cfg, "twin").noise_scale
 
     def summary(self, cfg: dict) -> str | None:
         from benchmark.data.twin import twin_summary
@@ -132,20 +134,21 @@ class TwinDataset(Dataset):
         validation on each split's test clips (payload unknown to the model)."""
         from benchmark.data.twin import simulate_trajectory, true_plant
 
-        idc = cfg["identification"]
+        idc = view(cfg, "identification")
         tc = self._tc
         plant = true_plant(tc)
         optimised = excitation is not None
         if excitation is None:
             from identification.excitation import random_feasible_trajectory
 
-            excitation = random_feasible_trajectory(self.robot(cfg), harmonics=cfg["excitation"]["harmonics"], rng=0)
-        t = np.arange(int(idc["periods"] * excitation.period_s * tc.rate_hz)) / tc.rate_hz
+            excitation = random_feasible_trajectory(self.robot(cfg), harmonics=view(cfg, "excitation").harmonics,
+                                                    rng=0)
+        t = np.arange(int(idc.periods * excitation.period_s * tc.rate_hz)) / tc.rate_hz
         q, qd, qdd = excitation.sample(t)
-        p_kg = float(idc["payload_kg"])
+        p_kg = idc.payload_kg
         runs = [simulate_trajectory(tc, plant, t, q, qd, qdd, payload_kg=m, seed=k) for k, m in enumerate((0.0, p_kg))]
         cut = self.cutoff_hz(cfg)
-        header = (f"{self.label}. Identification on the twin's own excitation run ({idc['periods']} periods of the "
+        header = (f"{self.label}. Identification on the twin's own excitation run ({idc.periods} periods of the "
                   f"{'optimised' if optimised else 'random feasible'} Fourier trajectory, {len(t)} "
                   f"samples at {tc.rate_hz:g} Hz, no payload, zero-phase {cut:g} Hz acceleration); validation on "
                   "each split's test clips, pooled and per split (payload unknown to the model); the prior row is "

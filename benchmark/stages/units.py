@@ -17,15 +17,16 @@ import traceback
 import numpy as np
 
 from benchmark.artifacts import model_bytes
-from benchmark.errors import ConfigError
+from benchmark.config_schema import LIBRARY_TRAINING_KEYS, check_predictor_options
 
 #: the key of a worker's record holding the unit's outputs (arrays, predictor bytes) for the driver to store
 OUTPUTS = "_outputs"
 
+#: ``training`` keys given to networks but outside a unit's key (they change no result)
+OUTSIDE_KEY = ("progress",)
 #: config keys of ``training`` that are :class:`learners.training.Training` fields and change results (so part of
-#: a unit's key); ``training.progress`` is given to networks too, outside the key
-TRAINING_KEYS = ("max_epochs", "patience", "min_rel_improvement", "lr", "batch_size", "max_train_windows",
-                 "epoch_windows", "lr_schedule", "train_mode", "n_threads", "device")
+#: a unit's key): :data:`benchmark.config_schema.LIBRARY_TRAINING_KEYS` but :data:`OUTSIDE_KEY`
+TRAINING_KEYS = tuple(k for k in LIBRARY_TRAINING_KEYS if k not in OUTSIDE_KEY)
 
 
 def predictor_options(cfg: dict, name: str) -> dict:
@@ -33,17 +34,12 @@ def predictor_options(cfg: dict, name: str) -> dict:
     ``is_network``) the ``training`` settings, for a physics predictor (``needs_robot``) the identification budget
     ``max_samples``, then ``predictor_options.<name>``. :func:`learners.registry.make` maps the flat training
     settings onto the predictor's :class:`learners.training.Training`."""
-    from learners.registry import REGISTRY, option_names
+    from learners.registry import REGISTRY
 
-    if name not in REGISTRY:
-        raise ConfigError(f"unknown predictor {name!r} in the config; valid: {', '.join(REGISTRY)}")
-    cls = REGISTRY[name][0]
-    valid = set(option_names(name))
-    opts = {k: cfg["training"][k] for k in TRAINING_KEYS} if cls.is_network else {}
     over = cfg["predictor_options"].get(name, {})
-    bad = sorted(set(over) - valid)
-    if bad:
-        raise ConfigError(f"predictor_options.{name}: unknown option(s) {bad}; valid: {sorted(valid)}")
+    check_predictor_options(name, over)  # the one check (benchmark.config.validate runs it on the section)
+    cls = REGISTRY[name][0]
+    opts = {k: cfg["training"][k] for k in TRAINING_KEYS} if cls.is_network else {}
     opts.update(over)
     if cls.needs_robot and "max_samples" not in opts:
         opts["max_samples"] = cfg["training"]["max_identification_samples"]
@@ -83,7 +79,7 @@ def run_unit(ctx, unit, data) -> dict:
         rec["predict_s"] = time.perf_counter() - t0
         if not np.all(np.isfinite(pred)):
             raise FloatingPointError("non-finite predictions on the test windows")
-        std_of = getattr(pred_obj, "predict_std", None)  # a predictive std [Nm] (learners.semiparametric)
+        std_of = getattr(pred_obj, "predict_std", None)  # a predictive std [Nm] (the GP compositions)
         std = std_of(data.test) if callable(std_of) else None
         if std is not None:  # per joint: mean std and the share of test samples inside the 95 % interval
             rec["predictive"] = {"mean_std": np.mean(std, axis=0).tolist(),
