@@ -459,79 +459,100 @@ def paper_table(agg: pd.DataFrame, split: str, task: str, window: int, noise_sca
     ranked_values: dict[str, list[tuple[float, int]]] = defaultdict(list)
     rank = 0
     for _, r in sel.iterrows():
-        status = row_status(r)
-        name = r["predictor"] + filter_label(str(r["filter"]), filt0)
-        name += NOT_CONVERGED_MARK if status == "not_converged" else ""
-        row = {"predictor": name, "filter": r["filter"], "seeds": int(r["n_seeds"]), "status": STATUS_LABELS[status]}
-        if has_folds:
-            row["folds"] = int(_get(r, "n_folds", 1))
         is_ranked = ranked(r)
-        if is_ranked:
-            rank += 1
-        row["rank"] = str(rank) if is_ranked else "-"
-        if has_training:  # a failed row shows no number at all
-            ok_row = status != "failed"
-            row["best epoch"] = _epochs(_get(r, "best_epoch", math.nan), _get(r, "best_epoch_std", 0.0)) if ok_row \
-                else "-"
-            row["samples seen"] = _count(_get(r, "samples_seen", math.nan)) if ok_row else "-"
-        for name_, col, header in shown:
-            spec = METRICS[name_]
-            if status == "failed":
-                row[header] = FAILED_TEXT if name_ == RANK_METRIC else "-"
-                continue
-            mean = _get(r, col, math.nan)
-            row[header] = _pm(mean, _get(r, col + "_std", 0.0) if spec.spread else 0.0, digits[col])
-            fold_std = _get(r, col + "_fold_std", None)
-            if fold_std is not None and spec.spread and not _is_missing(mean):
-                row[header] += f" [folds ± {float(fold_std):.{digits[col]}f}]"
-            if is_ranked and not _is_missing(mean):
-                ranked_values[header].append((float(mean) if spec.lower_is_better else -float(mean), len(rows)))
-        if status == "failed":
-            row["note"] = str(_get(r, "failure", "")) or "no metrics recorded"
-        elif status == "not_converged":
-            stop = _get(r, "stop_reason", "")
-            row["note"] = f"not converged (stop: {stop})" if stop else "not converged"
-        elif not is_ranked:
-            row["note"] = "other filter: not ranked"
-        else:
-            row["note"] = ""
-        rows.append(row)
+        rank += is_ranked
+        rows.append(_predictor_row(r, filt0, rank if is_ranked else None, shown, digits, has_folds, has_training,
+                                   ranked_values, len(rows)))
     if noise_floor is not None:
-        row = {"predictor": "noise floor (measured vs noise-free τ)", "filter": "-", "seeds": 1, "status": "reference",
-               "rank": "-", "note": ""}
-        for name_, _col, header in shown:
-            spec = METRICS[name_]
-            value = spec.source(noise_floor)
-            vals = list(value) if spec.per_joint else [value]
-            j = header_index(name_, header, n)
-            row[header] = _pm(float(vals[j]), 0.0, digits[spec.columns(name_, n)[j]])
-        rows.append(row)
-    ref = PAPER_TABLES.get(split)
-    if with_paper and ref is not None and task == "forecast" and len(ref["mae"]) == n:
-        label = "CNN-TCN optimised input (paper, REAL CURA6)" if split == "low_speed_multi_load" else (
-            "CNN-TCN (paper, REAL CURA6)")
-        row = {"predictor": label + filter_label("zero_phase", filt0), "filter": "zero_phase", "seeds": "-",
-               "status": "reference", "rank": "-", "note": "published values on the real robot, other samples"}
-        for name_, _col, header in shown:
-            spec = METRICS[name_]
-            if spec.paper is None:
-                row[header] = "-"
-                continue
-            value = spec.paper(ref)
-            if spec.per_joint:
-                row[header] = f"{list(value)[header_index(name_, header, n)]:g}"
-            else:
-                row[header] = f"{float(value):.{spec.digits if spec.digits is not None else 2}f}"
-        rows.append(row)
-        for other, total in ref.get("other_sums", {}).items():
-            rows.append({"predictor": other + ", REAL CURA6", "filter": "-", "seeds": "-", "status": "reference",
-                         "rank": "-", rank_header(n): f"{total:g}", "note": "published sum only"})
+        rows.append(_noise_floor_row(noise_floor, shown, digits, n))
+    rows += _paper_rows(split, task, n, shown, filt0) if with_paper else []
     df = pd.DataFrame(rows, columns=columns).fillna("")
     for col in columns:
         df[col] = df[col].astype(str)
     df.attrs["best"] = {h: min(v)[1] for h, v in ranked_values.items() if v}
     df.attrs["default_filter"] = filt0 or ""
     return df
+
+
+def _predictor_row(r: pd.Series, filt0: str | None, rank: int | None, shown: list, digits: dict, has_folds: bool,
+                   has_training: bool, ranked_values: dict, index: int) -> dict:
+    """The display row of one predictor of :func:`paper_table` (``rank``: its rank, None where not ranked); the
+    ranked values go to ``ranked_values`` (header -> ``(value to minimise, row index)``)."""
+    status = row_status(r)
+    name = r["predictor"] + filter_label(str(r["filter"]), filt0)
+    name += NOT_CONVERGED_MARK if status == "not_converged" else ""
+    row = {"predictor": name, "filter": r["filter"], "seeds": int(r["n_seeds"]), "status": STATUS_LABELS[status]}
+    if has_folds:
+        row["folds"] = int(_get(r, "n_folds", 1))
+    is_ranked = rank is not None
+    row["rank"] = str(rank) if is_ranked else "-"
+    if has_training:  # a failed row shows no number at all
+        ok_row = status != "failed"
+        row["best epoch"] = _epochs(_get(r, "best_epoch", math.nan), _get(r, "best_epoch_std", 0.0)) if ok_row \
+            else "-"
+        row["samples seen"] = _count(_get(r, "samples_seen", math.nan)) if ok_row else "-"
+    for name_, col, header in shown:
+        spec = METRICS[name_]
+        if status == "failed":
+            row[header] = FAILED_TEXT if name_ == RANK_METRIC else "-"
+            continue
+        mean = _get(r, col, math.nan)
+        row[header] = _pm(mean, _get(r, col + "_std", 0.0) if spec.spread else 0.0, digits[col])
+        fold_std = _get(r, col + "_fold_std", None)
+        if fold_std is not None and spec.spread and not _is_missing(mean):
+            row[header] += f" [folds ± {float(fold_std):.{digits[col]}f}]"
+        if is_ranked and not _is_missing(mean):
+            ranked_values[header].append((float(mean) if spec.lower_is_better else -float(mean), index))
+    if status == "failed":
+        row["note"] = str(_get(r, "failure", "")) or "no metrics recorded"
+    elif status == "not_converged":
+        stop = _get(r, "stop_reason", "")
+        row["note"] = f"not converged (stop: {stop})" if stop else "not converged"
+    elif not is_ranked:
+        row["note"] = "other filter: not ranked"
+    else:
+        row["note"] = ""
+    return row
+
+
+def _noise_floor_row(noise_floor: dict, shown: list, digits: dict, n: int) -> dict:
+    """The reference row of :func:`paper_table`: the metrics of measured vs noise-free torque."""
+    row = {"predictor": "noise floor (measured vs noise-free τ)", "filter": "-", "seeds": 1, "status": "reference",
+           "rank": "-", "note": ""}
+    for name_, _col, header in shown:
+        spec = METRICS[name_]
+        value = spec.source(noise_floor)
+        vals = list(value) if spec.per_joint else [value]
+        j = header_index(name_, header, n)
+        row[header] = _pm(float(vals[j]), 0.0, digits[spec.columns(name_, n)[j]])
+    return row
+
+
+def _paper_rows(split: str, task: str, n: int, shown: list, filt0: str | None) -> list[dict]:
+    """The paper's published rows of :func:`paper_table` (real CURA6 data; forecast task, same number of joints
+    only; none otherwise)."""
+    ref = PAPER_TABLES.get(split)
+    if ref is None or task != "forecast" or len(ref["mae"]) != n:
+        return []
+    label = "CNN-TCN optimised input (paper, REAL CURA6)" if split == "low_speed_multi_load" else (
+        "CNN-TCN (paper, REAL CURA6)")
+    row = {"predictor": label + filter_label("zero_phase", filt0), "filter": "zero_phase", "seeds": "-",
+           "status": "reference", "rank": "-", "note": "published values on the real robot, other samples"}
+    for name_, _col, header in shown:
+        spec = METRICS[name_]
+        if spec.paper is None:
+            row[header] = "-"
+            continue
+        value = spec.paper(ref)
+        if spec.per_joint:
+            row[header] = f"{list(value)[header_index(name_, header, n)]:g}"
+        else:
+            row[header] = f"{float(value):.{spec.digits if spec.digits is not None else 2}f}"
+    rows = [row]
+    for other, total in ref.get("other_sums", {}).items():
+        rows.append({"predictor": other + ", REAL CURA6", "filter": "-", "seeds": "-", "status": "reference",
+                     "rank": "-", rank_header(n): f"{total:g}", "note": "published sum only"})
+    return rows
 
 
 def header_index(name: str, header: str, n_joints: int) -> int:

@@ -2,8 +2,9 @@
 
 ``python -m benchmark identify-ur10e [--root DIR] [--gains all|drvGains|controller] [--filter zero_phase|causal]
 [--json PATH] [--urdf PATH] [--no-payload]`` is the ``identify`` core (:mod:`benchmark.clip_identification`: the prior
-row, per-joint RMSE and NRMS, the relative error) on the files below, plus the payload; :func:`run` is the same chain
-for the UR10e dataset plugin's identification stage.
+row, per-joint RMSE and NRMS, the relative error) on the files below, plus the payload. :func:`run` is a thin caller
+of the identification stage's chain (:func:`benchmark.stages.identification.identify_runs` and
+:func:`~benchmark.stages.identification.payload_estimate`), which the UR10e dataset plugin's runs go through too.
 
 * Data: ``<repo>/../shared/data/ur10e`` (or ``--root`` / ``$TORQUEBENCH_UR10E``), read by
   :func:`benchmark.data.ur10e.load_ur10e_csv_report` with ``repair=True``: corrupted and truncated rows are dropped
@@ -45,7 +46,7 @@ from benchmark.clip_identification import VARIANTS
 from benchmark.data.preprocess import FILTERS
 from benchmark.data.schema import Clip
 from benchmark.data.ur10e import GAIN_SETS, default_root, load_ur10e_csv_report, payload_of, require_root
-from identification.payload import identify_payload
+from benchmark.datasets.base import IdentificationRuns, PayloadPair
 from identification.urdf import from_urdf
 
 logger = logging.getLogger(__name__)
@@ -57,6 +58,8 @@ PAYLOAD_PAIR = ("identification_data/ur-20_02_19_14harm50sec.csv",
 PAYLOAD_PAIR_CHECK = ("identification_data/ur-20_02_19_15harm50sec.csv",
                       "identification_data/ur-20_02_19_15harm50secLoad.csv")
 STATED_PAYLOAD_KG = 2.805
+#: the acceleration filter's cut-off [Hz] (the paper's preprocessing)
+CUTOFF_HZ = 2.0
 
 
 
@@ -88,24 +91,26 @@ def identification_files(root: Path) -> list[Path]:
 def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_phase",
         variants: tuple[tuple[str, str, str], ...] = VARIANTS, files: list[Path] | None = None,
         payload: bool = True, payload_crosscheck: bool = True) -> dict:
-    """The whole chain on the UR10e files with one gain set: the ``identify`` core
-    (:func:`benchmark.clip_identification.identify_samples`: prior row, every variant, the vendor's ``tau_des``, all and
-    moving samples) on the unloaded runs (or ``files``) against the point-to-point run, then the payload estimates
-    with each gain set. Returns that result (``"_models"``: the identified models) and prints through ``log``."""
-    from benchmark.clip_identification import format_report, identify_samples, samples_of
+    """The whole chain on the UR10e files with one gain set, a thin caller of the identification stage's chain
+    (:func:`benchmark.stages.identification.identify_runs`: prior row, every variant, the vendor's ``tau_des``, all
+    and moving samples) on the unloaded runs (or ``files``) against the point-to-point run, then the payload
+    estimates with each gain set (:func:`payload_estimates`). Returns that result (``"_models"``: the identified
+    models) and logs the report."""
+    from benchmark.clip_identification import format_report
+    from benchmark.stages.identification import identify_runs
 
     root = require_root(root if root else default_root())
     g = GAIN_SETS[gains]
     robot = from_urdf(root / "ur10e.urdf", drive_gain=g, name="ur10e")
     files = files if files is not None else identification_files(root)
     t0 = time.perf_counter()
-
-    train = samples_of(load_clips(files, g), filter, references=False)
-    val = samples_of(load_clips([root / VALIDATION_FILE], g), filter)
+    runs = IdentificationRuns(
+        title="UR10e identification (MEASURED)", train=load_clips(files, g),
+        validation={"point-to-point": load_clips([root / VALIDATION_FILE], g)}, header="", cutoff_hz=CUTOFF_HZ,
+        filter=filter, rotor_inertia=True, reference_labels={"tau_des": "vendor tau_des"})
     logger.info(f"UR10e identification (MEASURED data, torque = {gains} x current, acceleration: {filter} 2 Hz "
-                f"Butterworth + difference): {len(files)} unloaded runs, {len(train)} samples")
-    res = identify_samples(robot, train, val, variants, rotor_inertia=True, moving=True,
-                           reference_labels={"tau_des": "vendor tau_des"})
+                f"Butterworth + difference): {len(files)} unloaded runs, {sum(len(c) for c in runs.train)} samples")
+    res = identify_runs(robot, runs, variants)
     res["gains"], res["filter"] = gains, filter
     title = f"\nvalidation on {Path(VALIDATION_FILE).name} (MEASURED UR10e, gains {gains})"
     logger.info(format_report(res, title=title))
@@ -119,21 +124,22 @@ def run(root: Path | None = None, gains: str = "drvGains", filter: str = "zero_p
 
 def payload_estimates(root: Path, filter: str = "zero_phase",
                       pair: tuple[str, str] = PAYLOAD_PAIR) -> dict:
-    """Payload from an unloaded/loaded pair (default the 14-harmonic one), once per gain set."""
+    """Payload from an unloaded/loaded pair (default the 14-harmonic one), once per gain set, with the
+    identification stage's estimate (:func:`benchmark.stages.identification.payload_estimate`)."""
+    from benchmark.stages.identification import payload_estimate
+
     out = {}
     for name, g in GAIN_SETS.items():
         robot = from_urdf(root / "ur10e.urdf", drive_gain=g, name="ur10e")
-        u = load_samples([root / pair[0]], g, filter)
-        lo = load_samples([root / pair[1]], g, filter)
-        est = identify_payload(robot, (u.q, u.qd, u.qdd, u.tau), (lo.q, lo.qd, lo.qdd, lo.tau),
-                               friction="viscous_coulomb", rotor_inertia=True)
-        out[name] = {"mass_kg": est.mass, "mass_se_kg": est.mass_se, "com_m": est.com.tolist(),
-                     "com_se_m": est.com_se.tolist(), "error_pct": 100 * (est.mass / STATED_PAYLOAD_KG - 1),
+        unloaded, loaded = load_clips([root / pair[0], root / pair[1]], g)
+        est = payload_estimate(robot, PayloadPair(name, unloaded, loaded, STATED_PAYLOAD_KG), filter=filter,
+                               cutoff_hz=CUTOFF_HZ, rotor_inertia=True)
+        out[name] = {**{k: est[k] for k in ("mass_kg", "mass_se_kg", "com_m", "com_se_m", "error_pct")},
                      "gains": np.asarray(g).tolist()}
-        logger.info(f"payload ({Path(pair[1]).stem} vs unloaded, gains {name}): m = {est.mass:.3f} +- "
-                    f"{est.mass_se:.3f} kg (stated {STATED_PAYLOAD_KG} kg, {out[name]['error_pct']:+.1f}%), "
-                    f"com = [{', '.join(f'{x:.3f}' for x in est.com)}] +- "
-                    f"[{', '.join(f'{x:.3f}' for x in est.com_se)}] m in the wrist-3 frame (point mass)")
+        logger.info(f"payload ({Path(pair[1]).stem} vs unloaded, gains {name}): m = {est['mass_kg']:.3f} +- "
+                    f"{est['mass_se_kg']:.3f} kg (stated {STATED_PAYLOAD_KG} kg, {est['error_pct']:+.1f}%), "
+                    f"com = [{', '.join(f'{x:.3f}' for x in est['com_m'])}] +- "
+                    f"[{', '.join(f'{x:.3f}' for x in est['com_se_m'])}] m in the wrist-3 frame (point mass)")
     return out
 
 

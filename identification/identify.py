@@ -160,29 +160,9 @@ def identify(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndar
     res = METHODS[method](acc, base, n, **kw)
     stribeck = None
     if fm.nonlinear:
-        sub = stribeck_subsample(q.shape[0], stribeck_max_samples)
-        fit_rows = (q, qd, qdd, tau) if sub.step == 1 else (q[sub], qd[sub], qdd[sub], tau[sub])  # views, no copy
-        for _ in range(max(int(stribeck_iterations), 1)):
-            tmp = IdentifiedModel(robot, method, fm.name, layout, base, res["theta_base"], None, res["theta"],
-                                  np.zeros(n), res["weights"], q.shape[0])
-            x_full = tmp.full_linear_params()
-            # the residual tau - rigid, on the rows the curve is fitted on only (all of them up to
-            # stribeck_max_samples), in place
-            rigid = regressor_product(robot, layout, x_full, *fit_rows[:3], chunk)
-            rigid -= tmp.friction_torque(fit_rows[1])
-            np.subtract(fit_rows[3], rigid, out=rigid)
-            stribeck = fit_stribeck(fit_rows[1], rigid, coulomb_eps, init=stribeck, max_samples=None)
-            del rigid
-            # re-identify on tau - tau_f (same regressor, new torque moments); the linear friction columns absorb
-            # what the curve leaves
-            tau_s = stribeck_torque(qd, stribeck, coulomb_eps)
-            np.subtract(tau, tau_s, out=tau_s)
-            if isinstance(acc0, NormalEquations):
-                acc = acc0.with_torque(torque_moments(robot, layout, q, qd, qdd, tau_s, chunk))
-            else:
-                acc = accumulate(robot, layout, q, qd, qdd, tau_s, chunk)
-            del tau_s  # not held through the next curve fit
-            res = METHODS[method](acc, base, n, **kw)
+        res, acc, stribeck = _stribeck_alternation(robot, method, fm, layout, base, res, acc0, (q, qd, qdd, tau),
+                                                   coulomb_eps=coulomb_eps, iterations=stribeck_iterations,
+                                                   max_samples=stribeck_max_samples, chunk=chunk, kw=kw)
 
     info = dict(res.get("info", {}))
     info["cond_base_regressor"] = acc.condition(base.base_idx)  # cond of the stacked base regressor W_b
@@ -194,4 +174,40 @@ def identify(robot, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndar
                             res["theta"], np.sqrt(res["rss"] / q.shape[0]), res["weights"], q.shape[0],
                             stribeck=stribeck, info=info, friction_velocity_range=v_range)
     return model
+
+
+def _stribeck_alternation(robot, method: str, fm, layout: Layout, base, res: dict, acc0, samples: tuple, *,
+                          coulomb_eps: float, iterations: int, max_samples: int | None, chunk: int,
+                          kw: dict) -> tuple:
+    """The Stribeck alternation of :func:`identify`: fit the curve to ``tau - rigid`` (on a strided subsample of
+    at most ``max_samples`` rows), re-identify the rigid body on ``tau - tau_f`` (every row; same regressor, new
+    torque moments of ``acc0``), ``iterations`` times (at least once). Returns ``(res, acc, stribeck)``."""
+    q, qd, qdd, tau = samples
+    n = robot.n
+    stribeck = None
+    acc = acc0
+    sub = stribeck_subsample(q.shape[0], max_samples)
+    fit_rows = (q, qd, qdd, tau) if sub.step == 1 else (q[sub], qd[sub], qdd[sub], tau[sub])  # views, no copy
+    for _ in range(max(int(iterations), 1)):
+        tmp = IdentifiedModel(robot, method, fm.name, layout, base, res["theta_base"], None, res["theta"],
+                              np.zeros(n), res["weights"], q.shape[0])
+        x_full = tmp.full_linear_params()
+        # the residual tau - rigid, on the rows the curve is fitted on only (all of them up to
+        # max_samples), in place
+        rigid = regressor_product(robot, layout, x_full, *fit_rows[:3], chunk)
+        rigid -= tmp.friction_torque(fit_rows[1])
+        np.subtract(fit_rows[3], rigid, out=rigid)
+        stribeck = fit_stribeck(fit_rows[1], rigid, coulomb_eps, init=stribeck, max_samples=None)
+        del rigid
+        # re-identify on tau - tau_f (same regressor, new torque moments); the linear friction columns absorb
+        # what the curve leaves
+        tau_s = stribeck_torque(qd, stribeck, coulomb_eps)
+        np.subtract(tau, tau_s, out=tau_s)
+        if isinstance(acc0, NormalEquations):
+            acc = acc0.with_torque(torque_moments(robot, layout, q, qd, qdd, tau_s, chunk))
+        else:
+            acc = accumulate(robot, layout, q, qd, qdd, tau_s, chunk)
+        del tau_s  # not held through the next curve fit
+        res = METHODS[method](acc, base, n, **kw)
+    return res, acc, stribeck
 

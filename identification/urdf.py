@@ -357,6 +357,10 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
     ``remove_bodies``: links whose inertia and geometry leave the prior (frames kept); ``package_dirs``: folders
     searched for ``package://`` meshes. Limits come from the URDF's ``<limit>`` tags.
 
+    Steps: the chain (:func:`_chain`), the joints to lock (:func:`_locks`), the XML Pinocchio reads
+    (:func:`_pinocchio_xml`), the reduced model (:func:`_reduced_model`), the drive gains, transmissions and friction
+    (:func:`_drives`), limits (:func:`_limits`) and geometry boxes (:func:`_body_boxes`).
+
     Raises ``FileNotFoundError`` or ``ValueError`` naming the file when it is missing or malformed, and
     ``ValueError`` naming an unknown link or joint, or a joint that leaves the chain non-serial.
     """
@@ -367,6 +371,72 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
     root = tree.getroot()
     links = {ln.get("name", ""): ln for ln in _children(root, "link")}
     joints = _urdf_joints(root)
+    roots, base, in_base, dropped, on_path = _chain(path, links, joints, base_link, tip_link, remove_bodies)
+    locks, reasons = _locks(path, joints, lock_joints, lock_non_revolute, in_base, dropped, on_path)
+    dropped_links, continuous = _pinocchio_xml(root, joints, dropped, remove_bodies)
+    model, lock_ids, locked = _reduced_model(path, root, joints, locks, dropped)
+    locked_text = ", ".join(f"{nm} ({reasons.get(nm, 'locked')})" for nm, _ in locked)
+    moved = {k for k in links if k not in dropped_links and k not in remove_bodies and model.existFrame(k, pin.BODY)
+             and model.frames[model.getFrameId(k, pin.BODY)].parentJoint}
+    _check_inertials(path, {k: links[k] for k in moved})
+    if model.nv == 0:
+        raise ValueError(f"{path}: URDF has no movable joint" + (f" left after locking {locked_text}" if lock_ids
+                                                                 else ""))
+    check_serial_revolute(model, str(path))
+    n = model.nv
+    notes = [f"locked joint {nm!r} ({reasons.get(nm, 'locked')}) at {pos:g}" for nm, pos in locked]
+    gain = np.ones(n) if drive_gain is None else np.asarray(drive_gain, dtype=float)
+    if gain.shape != (n,):
+        raise ValueError(f"drive_gain must have {n} entries for {path}, got {gain.shape} (joints "
+                         f"{', '.join(model.names[j] for j in range(1, model.njoints))}"
+                         + (f"; locked: {locked_text})" if locked else ")"))
+    qdd = np.broadcast_to(np.asarray(qdd_max, dtype=float), (n,)).copy()
+    names = [model.names[j] for j in range(1, model.njoints)]
+    arm = [joints[nm] for nm in names]
+    notes += _massless_bodies(path, model, names, arm, links, remove_bodies)
+    red, rotor, damping, coul = _drives(root, arm, names, rotor_inertia)
+    q_min, q_max, qd_max, tau_max = _limits(model, arm, names, continuous, notes)
+    top = base if base is not None else roots[0]
+    link_names = (roots[0] if len(roots) == 1 else top, *(jt.child for jt in arm))
+    fixed = tuple((jt.name, jt.parent, jt.child) for jt in joints.values()
+                  if jt.name not in dropped and jt.name not in names)
+    boxes = _body_boxes(path, model, links, dropped_links, remove_bodies, package_dirs)
+    return RobotModel(
+        name=name or (model.name or path.stem), model=model, q_min=q_min, q_max=q_max, qd_max=qd_max, qdd_max=qdd,
+        tau_max=tau_max, drive_gain=gain, rotor_inertia=rotor, viscous=damping, coulomb=coul,
+        reduction=None if np.all(np.isnan(red)) else red, friction=_friction_attrs(arm), link_names=link_names,
+        fixed_links=fixed, locked_joints=tuple(locked),
+        lock_reasons=tuple((nm, reasons.get(nm, "locked")) for nm, _ in locked), notes=tuple(notes),
+        body_boxes=None if np.all(np.isnan(boxes)) else boxes,
+    )
+
+
+def _drives(root, arm: list, names: list[str], rotor_inertia: Sequence[float] | None) -> tuple:
+    """``(reduction, rotor inertia, viscous, Coulomb)`` per joint: the ``<transmission>`` reductions (NaN where
+    absent) and rotor inertias (``rotor_inertia`` overrides them; 0 where absent), the ``<dynamics>`` damping and
+    friction (0 where absent)."""
+    n = len(names)
+    trans = _transmissions(root)
+    red = np.array([trans.get(nm, (None, None))[0] or np.nan for nm in names])
+    if rotor_inertia is not None:
+        rotor = np.asarray(rotor_inertia, dtype=float)
+    else:
+        rotor = np.array([trans.get(nm, (None, None))[1] or 0.0 for nm in names])
+    damping, coul = np.zeros(n), np.zeros(n)
+    for k, jt in enumerate(arm):
+        d = _child(jt.elem, "dynamics")
+        if d is not None:
+            damping[k] = float(d.get("damping", 0.0))
+            coul[k] = float(d.get("friction", 0.0))
+    return red, rotor, damping, coul
+
+
+def _chain(path: Path, links: dict, joints: dict, base_link: str | None, tip_link: str | None,
+           remove_bodies: Sequence[str]) -> tuple:
+    """The arm's chain in the URDF's tree: ``(roots, base, in_base, dropped, on_path)`` -- the root links, the base
+    link (None: several roots and no ``base_link``), the joints below the base, the joints (and their child links)
+    beyond the tip, the joints on the path base -> tip (None without a tip). ``ValueError`` for an unknown link, no
+    root link, or a tip not below the base."""
     children_of: dict[str, list[_UrdfJoint]] = {}
     for jt in joints.values():
         children_of.setdefault(jt.parent, []).append(jt)
@@ -393,8 +463,16 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
             link = parent_joint[link].parent
         if link != base:
             raise ValueError(f"{path}: tip_link {tip_link!r} is not below base_link {base!r}")
+    return roots, base, in_base, dropped, on_path
+
+
+def _locks(path: Path, joints: dict, lock_joints: Mapping[str, float] | Sequence[str] | None,
+           lock_non_revolute: bool, in_base: set[str], dropped: set[str],
+           on_path: set[str] | None) -> tuple[dict[str, float | None], dict[str, str]]:
+    """``(locks, reasons)``: the joints to lock -> position (None: 0 clipped into the limits) and why each is locked
+    (named in the notes and in joint-count errors): ``lock_joints``, off the chain, non-revolute or mimic."""
     locks: dict[str, float | None] = {}
-    reasons: dict[str, str] = {}  # why each joint is locked (named in the notes and in joint-count errors)
+    reasons: dict[str, str] = {}
     if lock_joints is not None:
         items = lock_joints.items() if isinstance(lock_joints, Mapping) else ((k, None) for k in lock_joints)
         for k, v in items:
@@ -413,7 +491,12 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
                              + (["mimic"] if jt.mimic else []))
             why = "outside the base_link..tip_link chain" if off_chain else kind
             reasons[jt.name] = why + (", in lock_joints" if jt.name in reasons else "")
-    # the XML Pinocchio reads: beyond-tip links dropped, removed inertias dropped, continuous -> unbounded revolute
+    return locks, reasons
+
+
+def _pinocchio_xml(root, joints: dict, dropped: set[str], remove_bodies: Sequence[str]) -> tuple[set[str], set[str]]:
+    """Edit the parsed URDF (``root``, in place) into the XML Pinocchio reads: beyond-tip links dropped, removed
+    inertias dropped, continuous -> unbounded revolute. Returns ``(dropped_links, continuous joints)``."""
     dropped_links = {joints[j].child for j in dropped}
     continuous = set()
     for elem in list(root):
@@ -431,6 +514,12 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
                 lim = ET.SubElement(elem, "limit", effort="0", velocity="0")
             lim.set("lower", f"{-_UNBOUNDED:g}")
             lim.set("upper", f"{_UNBOUNDED:g}")
+    return dropped_links, continuous
+
+
+def _reduced_model(path: Path, root, joints: dict, locks: dict[str, float | None], dropped: set[str]) -> tuple:
+    """Pinocchio's model of the edited XML with the ``locks`` locked: ``(model, lock_ids, locked)``, ``locked`` the
+    ``(joint, position)`` of each locked joint (NaN for a joint of more than one coordinate)."""
     try:
         full = pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
@@ -452,37 +541,13 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
             locked.append((jname, float("nan")))
         lock_ids.append(jid)
     model = pin.buildReducedModel(full, sorted(lock_ids), q_ref) if lock_ids else full
-    locked_text = ", ".join(f"{nm} ({reasons.get(nm, 'locked')})" for nm, _ in locked)
-    moved = {k for k in links if k not in dropped_links and k not in remove_bodies and model.existFrame(k, pin.BODY)
-             and model.frames[model.getFrameId(k, pin.BODY)].parentJoint}
-    _check_inertials(path, {k: links[k] for k in moved})
-    if model.nv == 0:
-        raise ValueError(f"{path}: URDF has no movable joint" + (f" left after locking {locked_text}" if lock_ids
-                                                                 else ""))
-    check_serial_revolute(model, str(path))
-    n = model.nv
-    notes = [f"locked joint {nm!r} ({reasons.get(nm, 'locked')}) at {pos:g}" for nm, pos in locked]
-    gain = np.ones(n) if drive_gain is None else np.asarray(drive_gain, dtype=float)
-    if gain.shape != (n,):
-        raise ValueError(f"drive_gain must have {n} entries for {path}, got {gain.shape} (joints "
-                         f"{', '.join(model.names[j] for j in range(1, model.njoints))}"
-                         + (f"; locked: {locked_text})" if locked else ")"))
-    qdd = np.broadcast_to(np.asarray(qdd_max, dtype=float), (n,)).copy()
-    names = [model.names[j] for j in range(1, model.njoints)]
-    arm = [joints[nm] for nm in names]
-    notes += _massless_bodies(path, model, names, arm, links, remove_bodies)
-    trans = _transmissions(root)
-    red = np.array([trans.get(nm, (None, None))[0] or np.nan for nm in names])
-    if rotor_inertia is not None:
-        rotor = np.asarray(rotor_inertia, dtype=float)
-    else:
-        rotor = np.array([trans.get(nm, (None, None))[1] or 0.0 for nm in names])
-    damping, coul = np.zeros(n), np.zeros(n)
-    for k, jt in enumerate(arm):
-        d = _child(jt.elem, "dynamics")
-        if d is not None:
-            damping[k] = float(d.get("damping", 0.0))
-            coul[k] = float(d.get("friction", 0.0))
+    return model, lock_ids, locked
+
+
+def _limits(model, arm: list, names: list[str], continuous: set[str], notes: list[str]) -> tuple:
+    """``(q_min, q_max, qd_max, tau_max)`` from the model's ``<limit>`` values; continuous joints unbounded; a 0 (common
+    in CAD exports) or absent velocity/effort, or lower = upper, read as unspecified (no limit), with a note
+    appended to ``notes``."""
     q_min = np.asarray(model.lowerPositionLimit, dtype=float).copy()
     q_max = np.asarray(model.upperPositionLimit, dtype=float).copy()
     for k, nm in enumerate(names):
@@ -502,12 +567,14 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
             unset.append(f"lower=upper={jt.lower:g}")
         if unset:
             notes.append(f"joint {jt.name!r}: URDF <limit> {' '.join(unset)} read as unspecified (no limit checked)")
-    top = base if base is not None else roots[0]
-    link_names = (roots[0] if len(roots) == 1 else top, *(jt.child for jt in arm))
-    fixed = tuple((jt.name, jt.parent, jt.child) for jt in joints.values()
-                  if jt.name not in dropped and jt.name not in names)
-    # geometry boxes of the moving bodies, in their joint frames
-    boxes = np.full((n, 2, 3), np.nan)
+    return q_min, q_max, qd_max, tau_max
+
+
+def _body_boxes(path: Path, model, links: dict, dropped_links: set[str], remove_bodies: Sequence[str],
+                package_dirs: Sequence[str | os.PathLike]) -> np.ndarray:
+    """Geometry boxes of the moving bodies, in their joint frames: ``(nv, 2, 3)`` min/max corners, NaN where a body
+    has no geometry."""
+    boxes = np.full((model.nv, 2, 3), np.nan)
     for lname, lel in links.items():
         if lname in dropped_links or lname in remove_bodies or not model.existFrame(lname, pin.BODY):
             continue
@@ -521,24 +588,4 @@ def from_urdf(path: str | os.PathLike, drive_gain: Sequence[float] | None = None
         b = boxes[f.parentJoint - 1]
         b[0] = np.fmin(b[0], pts.min(axis=0))
         b[1] = np.fmax(b[1], pts.max(axis=0))
-    return RobotModel(
-        name=name or (model.name or path.stem),
-        model=model,
-        q_min=q_min,
-        q_max=q_max,
-        qd_max=qd_max,
-        qdd_max=qdd,
-        tau_max=tau_max,
-        drive_gain=gain,
-        rotor_inertia=rotor,
-        viscous=damping,
-        coulomb=coul,
-        reduction=None if np.all(np.isnan(red)) else red,
-        friction=_friction_attrs(arm),
-        link_names=link_names,
-        fixed_links=fixed,
-        locked_joints=tuple(locked),
-        lock_reasons=tuple((nm, reasons.get(nm, "locked")) for nm, _ in locked),
-        notes=tuple(notes),
-        body_boxes=None if np.all(np.isnan(boxes)) else boxes,
-    )
+    return boxes

@@ -61,39 +61,56 @@ def model_to_urdf(model: pin.Model, name: str, q_min: np.ndarray, q_max: np.ndar
               else (np.zeros(n) if viscous is None else np.asarray(viscous, dtype=float),
                     np.zeros(n) if coulomb is None else np.asarray(coulomb, dtype=float)))
     for j in range(1, n + 1):
-        link = ET.SubElement(robot, "link", name=names[j])
-        inertia = model.inertias[j]
-        inert = ET.SubElement(link, "inertial")
-        ET.SubElement(inert, "origin", xyz=_fmt(inertia.lever), rpy="0 0 0")
-        ET.SubElement(inert, "mass", value=f"{inertia.mass:.17g}")
-        ic = np.asarray(inertia.inertia)
-        ET.SubElement(inert, "inertia", ixx=f"{ic[0, 0]:.17g}", ixy=f"{ic[0, 1]:.17g}", ixz=f"{ic[0, 2]:.17g}",
-                      iyy=f"{ic[1, 1]:.17g}", iyz=f"{ic[1, 2]:.17g}", izz=f"{ic[2, 2]:.17g}")
-        unbounded = not (np.isfinite(q_min[j - 1]) and np.isfinite(q_max[j - 1]))
-        joint = ET.SubElement(robot, "joint", name=model.names[j], type="continuous" if unbounded else "revolute")
-        ET.SubElement(joint, "parent", link=names[j - 1])
-        ET.SubElement(joint, "child", link=names[j])
-        pl = model.jointPlacements[j]
-        ET.SubElement(joint, "origin", xyz=_fmt(pl.translation), rpy=_fmt(pin.rpy.matrixToRpy(pl.rotation)))
-        ET.SubElement(joint, "axis", xyz=_fmt(joint_axis(model, j)))
-        lim = {k: f"{v:.17g}" if np.isfinite(v) else "0"  # 0: unspecified, as read by from_urdf
-               for k, v in (("velocity", qd_max[j - 1]), ("effort", tau_max[j - 1]))}
-        if not unbounded:
-            lim = dict(lower=f"{q_min[j - 1]:.17g}", upper=f"{q_max[j - 1]:.17g}", **lim)
-        ET.SubElement(joint, "limit", **lim)
-        dyn = {}
-        if fv[j - 1] != 0 or fc[j - 1] != 0 or friction is not None:
-            dyn = dict(damping=f"{fv[j - 1]:.17g}", friction=f"{fc[j - 1]:.17g}")
-        if friction is not None:
-            dyn["friction_model"] = friction.model
-            dyn["friction_coefficients"] = _fmt(friction.coefficients[j - 1])
-            if friction.velocity_range is not None:
-                dyn["friction_velocity_range"] = _fmt(friction.velocity_range[j - 1])
-            if friction.stribeck is not None:
-                dyn["friction_stribeck"] = _fmt(friction.stribeck[j - 1])
-            dyn["friction_coulomb_eps"] = f"{friction.coulomb_eps:.17g}"
-        if dyn:
-            ET.SubElement(joint, "dynamics", **dyn)
+        _write_moving_link(robot, model, j, names, (q_min, q_max, qd_max, tau_max), fv, fc, friction)
+    _write_fixed_links(robot, model, names, fixed_links, locked_joints)
+    _write_transmissions(robot, model, reduction, rotor_inertia)
+    ET.indent(robot)
+    return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
+
+
+def _write_moving_link(robot, model: pin.Model, j: int, names: list[str], limits: tuple, fv: np.ndarray,
+                       fc: np.ndarray, friction: JointFriction | None) -> None:
+    """Body ``j``'s ``<link>`` (inertia about its COM) and its ``<joint>`` (placement, axis, limits, dynamics);
+    ``limits``: ``(q_min, q_max, qd_max, tau_max)``."""
+    q_min, q_max, qd_max, tau_max = limits
+    link = ET.SubElement(robot, "link", name=names[j])
+    inertia = model.inertias[j]
+    inert = ET.SubElement(link, "inertial")
+    ET.SubElement(inert, "origin", xyz=_fmt(inertia.lever), rpy="0 0 0")
+    ET.SubElement(inert, "mass", value=f"{inertia.mass:.17g}")
+    ic = np.asarray(inertia.inertia)
+    ET.SubElement(inert, "inertia", ixx=f"{ic[0, 0]:.17g}", ixy=f"{ic[0, 1]:.17g}", ixz=f"{ic[0, 2]:.17g}",
+                  iyy=f"{ic[1, 1]:.17g}", iyz=f"{ic[1, 2]:.17g}", izz=f"{ic[2, 2]:.17g}")
+    unbounded = not (np.isfinite(q_min[j - 1]) and np.isfinite(q_max[j - 1]))
+    joint = ET.SubElement(robot, "joint", name=model.names[j], type="continuous" if unbounded else "revolute")
+    ET.SubElement(joint, "parent", link=names[j - 1])
+    ET.SubElement(joint, "child", link=names[j])
+    pl = model.jointPlacements[j]
+    ET.SubElement(joint, "origin", xyz=_fmt(pl.translation), rpy=_fmt(pin.rpy.matrixToRpy(pl.rotation)))
+    ET.SubElement(joint, "axis", xyz=_fmt(joint_axis(model, j)))
+    lim = {k: f"{v:.17g}" if np.isfinite(v) else "0"  # 0: unspecified, as read by from_urdf
+           for k, v in (("velocity", qd_max[j - 1]), ("effort", tau_max[j - 1]))}
+    if not unbounded:
+        lim = dict(lower=f"{q_min[j - 1]:.17g}", upper=f"{q_max[j - 1]:.17g}", **lim)
+    ET.SubElement(joint, "limit", **lim)
+    dyn = {}
+    if fv[j - 1] != 0 or fc[j - 1] != 0 or friction is not None:
+        dyn = dict(damping=f"{fv[j - 1]:.17g}", friction=f"{fc[j - 1]:.17g}")
+    if friction is not None:
+        dyn["friction_model"] = friction.model
+        dyn["friction_coefficients"] = _fmt(friction.coefficients[j - 1])
+        if friction.velocity_range is not None:
+            dyn["friction_velocity_range"] = _fmt(friction.velocity_range[j - 1])
+        if friction.stribeck is not None:
+            dyn["friction_stribeck"] = _fmt(friction.stribeck[j - 1])
+        dyn["friction_coulomb_eps"] = f"{friction.coulomb_eps:.17g}"
+    if dyn:
+        ET.SubElement(joint, "dynamics", **dyn)
+
+
+def _write_fixed_links(robot, model: pin.Model, names: list[str], fixed_links: Sequence[tuple[str, str, str]],
+                       locked_joints: Mapping[str, float] | None) -> None:
+    """The ``fixed_links`` as massless fixed joints at their frame placements (a locked joint with a comment)."""
     primary = {nm: j for j, nm in enumerate(names)}
     for jname, parent, child in fixed_links:
         pc, pp = _frame_placement(model, child, primary), _frame_placement(model, parent, primary)
@@ -109,7 +126,13 @@ def model_to_urdf(model: pin.Model, name: str, q_min: np.ndarray, q_max: np.ndar
         ET.SubElement(joint, "parent", link=parent)
         ET.SubElement(joint, "child", link=child)
         ET.SubElement(joint, "origin", xyz=_fmt(rel.translation), rpy=_fmt(pin.rpy.matrixToRpy(rel.rotation)))
-    for j in range(1, n + 1):
+
+
+def _write_transmissions(robot, model: pin.Model, reduction: np.ndarray | None,
+                         rotor_inertia: np.ndarray | None) -> None:
+    """One ``<transmission>`` per joint with a reduction or a rotor inertia: ``mechanicalReduction``,
+    ``drake:gear_ratio`` and the motor-side ``drake:rotor_inertia = I / ratio^2``."""
+    for j in range(1, model.njoints):
         ratio = None if reduction is None or not np.isfinite(reduction[j - 1]) else float(reduction[j - 1])
         ia = 0.0 if rotor_inertia is None else float(rotor_inertia[j - 1])
         if ratio is None and ia == 0.0:
@@ -123,5 +146,3 @@ def model_to_urdf(model: pin.Model, name: str, q_min: np.ndarray, q_max: np.ndar
         ET.SubElement(act, "mechanicalReduction").text = f"{r:.17g}"
         ET.SubElement(act, f"{{{DRAKE_NS}}}gear_ratio", value=f"{r:.17g}")
         ET.SubElement(act, f"{{{DRAKE_NS}}}rotor_inertia", value=f"{ia / r**2:.17g}")
-    ET.indent(robot)
-    return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"

@@ -396,6 +396,12 @@ class ExactStreamTCN(_NetworkStream):
     kind = "exact-stream"
 
     def __init__(self, predictor: Any) -> None:
+        """Lay out the buffers and compile one straight-line program per phase of the ring.
+
+        Long on purpose (one compiler pass, not steps to split): the buffer layout, the per-phase weight views and
+        the program are built from the same ~30 locals (kernel, channels, dilations, ring width, period, batched
+        or not, negative residuals) and closures over them; a split would pass all of them along and hide which
+        buffer each compiled op writes."""
         spec = predictor if isinstance(predictor, _Spec) else _Spec(predictor)
         if spec.receptive_field > spec.window:
             raise ValueError(f"receptive field {spec.receptive_field} > window {spec.window}: the network is not a "
@@ -617,6 +623,11 @@ class WindowTCN(_NetworkStream):
     kind = "window-numpy"
 
     def __init__(self, predictor: Any, reuse: bool = True) -> None:
+        """Lay out the pruned-window buffers and compile one straight-line program per phase.
+
+        Long on purpose (one compiler pass, as :class:`ExactStreamTCN`'s): the buffer layout, the reused prefix of
+        each layer and the program come from the same locals (strides, offsets, paddings, the two shift buffers)
+        and closures over them; a split would pass all of them along and hide which buffer each op writes."""
         spec = predictor if isinstance(predictor, _Spec) else _Spec(predictor)
         if spec.jointwise or not spec.nets[0].can_prune:
             raise NotImplementedError("WindowTCN covers one TCNNet whose dilations divide each other")

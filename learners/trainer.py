@@ -17,8 +17,8 @@
 * Progress bar (tqdm, stderr): epoch, train/validation loss, learning rate, elapsed time.
 
 Targets: ``target="absolute"`` learns ``tau(t+1)``; ``target="increment"`` (forecast task only) learns
-``tau(t+1) - tau(t)`` and ``predict`` adds ``tau(t)`` back. The hybrid (:class:`learners.physics.HybridPredictor`)
-is a composition: a CNN-TCN of this module trained on the residual of an identified model.
+``tau(t+1) - tau(t)`` and ``predict`` adds ``tau(t)`` back. The hybrid (``hybrid``, a
+:class:`learners.residual.ResidualModel`) trains a CNN-TCN of this module on the residual of an identified model.
 """
 
 from __future__ import annotations
@@ -249,26 +249,10 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
     dev = torch.device(device)
     module.to(dev)
     opt = torch.optim.Adam([p for p in module.parameters() if p.requires_grad], lr=lr, weight_decay=weight_decay)
-    if slices is None:
-        n = xt.shape[0]
-        n_ep = n if epoch_windows is None else min(n, int(epoch_windows))
-        per_step = batch_size
-    else:
-        seq_len = slices.y.shape[-1]
-        per_step = max(1, batch_size // seq_len)  # slices per step
-        n = len(slices)
-        per_slice = slices.n_targets / n
-        want = slices.n_targets if epoch_windows is None else min(slices.n_targets, int(epoch_windows))
-        n_ep = max(1, min(n, int(round(want / per_slice))))  # slices per epoch
-        smask = slices.mask.to(dev)
+    n, n_ep, per_step = _epoch_plan(xt, slices, batch_size, epoch_windows)
+    smask = None if slices is None else slices.mask.to(dev)
     steps = max(1, -(-n_ep // per_step))
-    if lr_schedule == "plateau" and xv is not None:
-        sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(1, patience // 3),
-                                                           min_lr=lr / 64)
-    elif lr_schedule == "onecycle" and lr > 0 and max_epochs > 0:
-        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps * max_epochs)
-    else:
-        sched = None
+    sched = _scheduler(opt, lr_schedule, lr, patience, steps, max_epochs, xv is not None)
     report = TrainingReport(max_epochs=int(max_epochs))
     xe, ye = (xv, yv) if xv is not None else (xt, yt)
     report.initial_val_loss = report.best_val_loss = _evaluate(module, xe, ye, dev)
@@ -283,27 +267,7 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
     for epoch in bar:
         module.train()
         perm = torch.randperm(n, generator=gen)[:n_ep]
-        tot = 0.0
-        counted = 0
-        for s in range(0, n_ep, per_step):
-            idx = perm[s:s + per_step]
-            opt.zero_grad(set_to_none=True)
-            if slices is None:
-                xb, yb = xt.index_select(0, idx).to(dev), yt.index_select(0, idx).to(dev)
-                loss = torch.mean((module(xb) - yb) ** 2)
-                k = idx.numel()
-            else:
-                xb, yb = slices.x.index_select(0, idx).to(dev), slices.y.index_select(0, idx).to(dev)
-                mb = smask.index_select(0, idx)
-                k = int(mb.sum())
-                err = (sequence_output(module, xb, slices.context) - yb) ** 2
-                loss = (err * mb[:, None, :]).sum() / max(1, k * yb.shape[1])
-            loss.backward()
-            opt.step()
-            if isinstance(sched, torch.optim.lr_scheduler.OneCycleLR):
-                sched.step()
-            tot += float(loss.detach()) * k
-            counted += k
+        tot, counted = _train_epoch(module, opt, sched, perm, per_step, (xt, yt), slices, smask, dev)
         seen += counted
         train_loss = tot / max(1, counted)
         val_loss = _evaluate(module, xv, yv, dev) if xv is not None else train_loss
@@ -327,6 +291,64 @@ def train_module(module: nn.Module, xt: torch.Tensor, yt: torch.Tensor, xv: torc
     module.to("cpu")
     module.eval()
     return report.finish()
+
+
+def _epoch_plan(xt: torch.Tensor, slices: Slices | None, batch_size: int,
+                epoch_windows: int | None) -> tuple[int, int, int]:
+    """``(n, n_ep, per_step)``: the items an epoch draws from (windows, or slices in sequence mode), the items per
+    epoch, the items per step (a slice holds ``L`` targets: ``batch_size // L`` slices per step, and as many slices
+    per epoch as hold ``epoch_windows`` targets)."""
+    if slices is None:
+        n = xt.shape[0]
+        return n, (n if epoch_windows is None else min(n, int(epoch_windows))), batch_size
+    seq_len = slices.y.shape[-1]
+    per_step = max(1, batch_size // seq_len)  # slices per step
+    n = len(slices)
+    per_slice = slices.n_targets / n
+    want = slices.n_targets if epoch_windows is None else min(slices.n_targets, int(epoch_windows))
+    n_ep = max(1, min(n, int(round(want / per_slice))))  # slices per epoch
+    return n, n_ep, per_step
+
+
+def _scheduler(opt, lr_schedule: str, lr: float, patience: int, steps: int, max_epochs: int, has_val: bool):
+    """The learning-rate schedule: halve on a validation plateau (``"plateau"``, with validation data), one cycle
+    over every step (``"onecycle"``), or None."""
+    if lr_schedule == "plateau" and has_val:
+        return torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(1, patience // 3),
+                                                          min_lr=lr / 64)
+    if lr_schedule == "onecycle" and lr > 0 and max_epochs > 0:
+        return torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps * max_epochs)
+    return None
+
+
+def _train_epoch(module: nn.Module, opt, sched, perm: torch.Tensor, per_step: int, data: tuple,
+                 slices: Slices | None, smask: torch.Tensor | None, dev: torch.device) -> tuple[float, int]:
+    """One epoch of Adam steps over ``perm`` (``per_step`` items a step) on ``data = (xt, yt)`` or, in sequence
+    mode, on ``slices`` (masked targets); a one-cycle schedule steps with every step. Returns ``(sum of the
+    per-step losses x their target counts, targets counted)``."""
+    xt, yt = data
+    tot = 0.0
+    counted = 0
+    for s in range(0, perm.numel(), per_step):
+        idx = perm[s:s + per_step]
+        opt.zero_grad(set_to_none=True)
+        if slices is None:
+            xb, yb = xt.index_select(0, idx).to(dev), yt.index_select(0, idx).to(dev)
+            loss = torch.mean((module(xb) - yb) ** 2)
+            k = idx.numel()
+        else:
+            xb, yb = slices.x.index_select(0, idx).to(dev), slices.y.index_select(0, idx).to(dev)
+            mb = smask.index_select(0, idx)
+            k = int(mb.sum())
+            err = (sequence_output(module, xb, slices.context) - yb) ** 2
+            loss = (err * mb[:, None, :]).sum() / max(1, k * yb.shape[1])
+        loss.backward()
+        opt.step()
+        if isinstance(sched, torch.optim.lr_scheduler.OneCycleLR):
+            sched.step()
+        tot += float(loss.detach()) * k
+        counted += k
+    return tot, counted
 
 
 #: the training settings a network predictor gets by default

@@ -406,10 +406,8 @@ def headline_figure(h, title: str, simulated: bool | str, size: tuple[float, flo
     folds), grouped by family (colour; a gap between families). Hollow: not converged; a red cross at the right
     edge: FAILED; a star: the column's best converged predictor. Persistence (dashed) and the noise floor (dotted,
     shaded below) are reference lines. ``h``: a :class:`reports.headline.Headline`; ``families``: each name's
-    family (default: :func:`reports.headline.family_of`)."""
-    from matplotlib.lines import Line2D
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
+    family (default: :func:`reports.headline.family_of`). Steps: the rows (grouped by family), one panel per column
+    (:func:`_headline_points`), the legend (:func:`_headline_legend`)."""
     from reports import headline as hl
     from reports.results import task_label
 
@@ -443,49 +441,7 @@ def headline_figure(h, title: str, simulated: bool | str, size: tuple[float, flo
         for k, split in enumerate(splits):
             ax = fig.add_subplot(gs[i, k], sharey=axes_row[0] if axes_row else None)
             axes_row.append(ax)
-            col = (split, task)
-            pts = {n: p for n, p in h.column(col).items() if n in pos}
-            finite = [p.mean for p in pts.values() if math.isfinite(p.mean)]
-            refs = [v for v in (h.noise_floor.get(split),) if v is not None]
-            if "persistence" in pts and math.isfinite(pts["persistence"].mean):
-                refs.append(pts["persistence"].mean)
-            vals = finite + refs
-            if not vals:
-                ax.text(0.5, 0.5, "no scored units", transform=ax.transAxes, ha="center", va="center",
-                        fontsize=size_pt)
-            lo = min(vals) if vals else 1.0
-            hi = max([p.mean + p.spread for p in pts.values() if math.isfinite(p.mean)] + vals) if vals else 2.0
-            log = lo > 0 and hi / lo > 4.0
-            for n, p in pts.items():
-                color = hl.FAMILY_COLORS[family_of(n)]
-                y = pos[n]
-                if p.status == "failed" or not math.isfinite(p.mean):
-                    ax.plot([1.0], [y], marker="x", color="firebrick", ms=6, mew=1.6, ls="none",
-                            transform=ax.get_yaxis_transform(), clip_on=False)
-                    ax.text(0.985, y, "FAILED", color="firebrick", fontsize=size_pt, ha="right", va="center",
-                            weight="bold", transform=ax.get_yaxis_transform())
-                    continue
-                hollow = p.status == "not_converged"
-                ax.errorbar([p.mean], [y], xerr=[[min(p.spread, p.mean * 0.999) if log else p.spread],
-                                                [p.spread]], color=color, lw=1.0, capsize=2, ls="none")
-                ax.plot([p.mean], [y], marker="*" if p.best else "o", ms=10 if p.best else 5, color=color,
-                        mfc="white" if hollow else color, mec="k" if p.best else color, mew=0.8 if p.best else 1.2,
-                        ls="none", zorder=3)
-            if "persistence" in pts and math.isfinite(pts["persistence"].mean):
-                ax.axvline(pts["persistence"].mean, color="firebrick", ls="--", lw=0.9, zorder=1)
-            floor = h.noise_floor.get(split)
-            if floor is not None:
-                ax.axvline(floor, color="0.4", ls=":", lw=1.0, zorder=1)
-                ax.axvspan(lo * 0.5 if log else 0.0, floor, color="0.9", zorder=0)
-            if log:
-                ax.set_xscale("log")
-                ax.set_xlim(lo / 1.15, hi * 1.15)
-                ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 3.0, 5.0)))
-                ax.xaxis.set_minor_formatter(NullFormatter())
-                ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-            elif vals:
-                pad = max(0.05 * (hi - lo), 0.02 * max(abs(hi), 1e-9))
-                ax.set_xlim(lo - pad, hi + pad)
+            _headline_points(ax, h, (split, task), pos, family_of, size_pt)
             ax.set_yticks(list(pos.values()))
             if k == 0:
                 ax.set_yticklabels(list(pos), fontsize=size_pt)
@@ -503,15 +459,7 @@ def headline_figure(h, title: str, simulated: bool | str, size: tuple[float, flo
                          weight="bold" if i == 0 else "normal", loc="left")
             if i == len(tasks) - 1:
                 ax.set_xlabel("Σ MAE over joints [Nm]", fontsize=size_pt)
-    handles = [Line2D([], [], marker="o", color=c, ls="none", label=f) for f, c in hl.FAMILY_COLORS.items()
-               if any(family_of(n) == f for n in h.names)]
-    handles += [Line2D([], [], marker="o", color="0.3", mfc="white", ls="none", label="not converged (hollow)"),
-                Line2D([], [], marker="*", color="0.3", mec="k", ms=9, ls="none", label="best converged"),
-                Line2D([], [], marker="x", color="firebrick", ls="none", label="FAILED"),
-                Line2D([], [], color="firebrick", ls="--", label="persistence"),
-                Line2D([], [], color="0.4", ls=":", label="noise floor")]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=size_pt, frameon=False,
-               bbox_to_anchor=(0.5, 0.012))
+    _headline_legend(fig, h, family_of, size_pt)
     fig.suptitle(fit_text(title, 0.95 * size[0], 11, "bold"), fontsize=11, weight="bold", y=0.985, va="top",
                  color="firebrick" if str(simulated).upper().startswith("SIMULATED") else "black")
     if subtitle:
@@ -522,3 +470,73 @@ def headline_figure(h, title: str, simulated: bool | str, size: tuple[float, flo
     _stamp(fig, simulated)
     fig.tight_layout(rect=(0, 0.05, 1, top))
     return fig
+
+
+def _headline_points(ax, h, col: tuple[str, str], pos: dict[str, float], family_of, size_pt: float) -> None:
+    """One panel of :func:`headline_figure`: column ``col = (split, task)``'s points at rows ``pos`` (a cross and
+    FAILED for a failed one), the persistence and noise-floor lines, and the x axis (log where the values span
+    more than x4)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    from reports import headline as hl
+
+    split = col[0]
+    pts = {n: p for n, p in h.column(col).items() if n in pos}
+    finite = [p.mean for p in pts.values() if math.isfinite(p.mean)]
+    refs = [v for v in (h.noise_floor.get(split),) if v is not None]
+    if "persistence" in pts and math.isfinite(pts["persistence"].mean):
+        refs.append(pts["persistence"].mean)
+    vals = finite + refs
+    if not vals:
+        ax.text(0.5, 0.5, "no scored units", transform=ax.transAxes, ha="center", va="center",
+                fontsize=size_pt)
+    lo = min(vals) if vals else 1.0
+    hi = max([p.mean + p.spread for p in pts.values() if math.isfinite(p.mean)] + vals) if vals else 2.0
+    log = lo > 0 and hi / lo > 4.0
+    for n, p in pts.items():
+        color = hl.FAMILY_COLORS[family_of(n)]
+        y = pos[n]
+        if p.status == "failed" or not math.isfinite(p.mean):
+            ax.plot([1.0], [y], marker="x", color="firebrick", ms=6, mew=1.6, ls="none",
+                    transform=ax.get_yaxis_transform(), clip_on=False)
+            ax.text(0.985, y, "FAILED", color="firebrick", fontsize=size_pt, ha="right", va="center",
+                    weight="bold", transform=ax.get_yaxis_transform())
+            continue
+        hollow = p.status == "not_converged"
+        ax.errorbar([p.mean], [y], xerr=[[min(p.spread, p.mean * 0.999) if log else p.spread],
+                                        [p.spread]], color=color, lw=1.0, capsize=2, ls="none")
+        ax.plot([p.mean], [y], marker="*" if p.best else "o", ms=10 if p.best else 5, color=color,
+                mfc="white" if hollow else color, mec="k" if p.best else color, mew=0.8 if p.best else 1.2,
+                ls="none", zorder=3)
+    if "persistence" in pts and math.isfinite(pts["persistence"].mean):
+        ax.axvline(pts["persistence"].mean, color="firebrick", ls="--", lw=0.9, zorder=1)
+    floor = h.noise_floor.get(split)
+    if floor is not None:
+        ax.axvline(floor, color="0.4", ls=":", lw=1.0, zorder=1)
+        ax.axvspan(lo * 0.5 if log else 0.0, floor, color="0.9", zorder=0)
+    if log:
+        ax.set_xscale("log")
+        ax.set_xlim(lo / 1.15, hi * 1.15)
+        ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 3.0, 5.0)))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    elif vals:
+        pad = max(0.05 * (hi - lo), 0.02 * max(abs(hi), 1e-9))
+        ax.set_xlim(lo - pad, hi + pad)
+
+
+def _headline_legend(fig, h, family_of, size_pt: float) -> None:
+    """The legend of :func:`headline_figure` (the families present, the markers, the reference lines)."""
+    from matplotlib.lines import Line2D
+
+    from reports import headline as hl
+
+    handles = [Line2D([], [], marker="o", color=c, ls="none", label=f) for f, c in hl.FAMILY_COLORS.items()
+               if any(family_of(n) == f for n in h.names)]
+    handles += [Line2D([], [], marker="o", color="0.3", mfc="white", ls="none", label="not converged (hollow)"),
+                Line2D([], [], marker="*", color="0.3", mec="k", ms=9, ls="none", label="best converged"),
+                Line2D([], [], marker="x", color="firebrick", ls="none", label="FAILED"),
+                Line2D([], [], color="firebrick", ls="--", label="persistence"),
+                Line2D([], [], color="0.4", ls=":", label="noise floor")]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=size_pt, frameon=False,
+               bbox_to_anchor=(0.5, 0.012))

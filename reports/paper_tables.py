@@ -91,15 +91,7 @@ def paper_form(res: dict, agg: pd.DataFrame, split: str, task: str = "forecast")
     kinds: list[str] = []
     models = paper_models(sel)
     # the best converged value of each column, separately for the MAE and the Error rows
-    best: dict[tuple[str, int], float] = {}
-    for _, r in models:
-        if tables_mod.row_status(r) != "ok":
-            continue
-        for j in range(1, n + 2):
-            for q, col in (("mae", f"mae{j}" if j <= n else "sum_mae"), ("pct", f"pct{j}" if j <= n else "mean_pct")):
-                v = _num(r.get(col))
-                if math.isfinite(v):
-                    best[(q, j)] = min(best.get((q, j), math.inf), v)
+    best = _best_values(models, n)
     for label, r in models:
         status = tables_mod.row_status(r)
         name = label + (NC if status == "not_converged" else "")
@@ -123,31 +115,10 @@ def paper_form(res: dict, agg: pd.DataFrame, split: str, task: str = "forecast")
                 row.append(Cell(text, bold=is_best, color=color, sort=v))
             rows.append(row)
             kinds.append("data")
-    noise = R.default_noise(res)
-    floor = (res.get("noise_floor") or {}).get(f"{split}@{noise:g}") if noise is not None else None
-    if floor and len(floor.get("mae", [])) == n:
-        for q, what, key, tot in (("mae", "MAE [Nm]", "mae", "sum_mae"), ("pct", "Error [%]", "pct_max",
-                                                                          "mean_pct_max")):
-            vals = list(floor.get(key, [])) + [floor.get(tot)]
-            rows.append([Cell("noise floor (measured vs noise-free τ)" if q == "mae" else "", align="left"),
-                         Cell(what, align="left")]
-                        + [Cell("-" if not math.isfinite(_num(v)) else f"{_num(v):.2f}" if q == "mae"
-                                else f"{_num(v):.1f}") for v in vals])
-            kinds.append("reference")
+    ref_rows = _reference_rows(res, split, task, n)
+    rows += ref_rows
+    kinds += ["reference"] * len(ref_rows)
     ref = tables_mod.PAPER_TABLES.get(split)
-    if R.is_simulated(res) and ref is not None and task == "forecast" and len(ref["mae"]) == n:
-        model = "CNN-TCN optimised input" if split == "low_speed_multi_load" else "CNN-TCN"
-        for q, what in (("mae", "MAE [Nm]"), ("pct", "Error [%]")):
-            vals = list(ref[q]) + [sum(ref["mae"]) if q == "mae" else sum(ref["pct"]) / len(ref["pct"])]
-            rows.append([Cell(f"{model}, paper ({R.PAPER_LABEL})" if q == "mae" else "", align="left"),
-                         Cell(what, align="left")]
-                        + [Cell(f"{v:g}" if k < n else f"{v:.2f}" if q == "mae" else f"{v:.1f}")
-                           for k, v in enumerate(vals)])
-            kinds.append("reference")
-        for other, total in ref.get("other_sums", {}).items():
-            rows.append([Cell(f"{other} ({R.PAPER_LABEL})", align="left"), Cell("MAE [Nm]", align="left")]
-                        + [Cell("") for _ in range(n)] + [Cell(f"{total:g}")])
-            kinds.append("reference")
     run = res.get("run", {})
     notes = [f"MAE per joint [Nm] and Error = MAE / maximum operating torque of the joint [%] (the paper's two rows), "
              f"mean over seeds; Σ: sum of the MAE over joints ± its spread over seeds; mean: mean Error over joints. "
@@ -159,6 +130,50 @@ def paper_form(res: dict, agg: pd.DataFrame, split: str, task: str = "forecast")
                      + (" The paper states Table V's sum as 22.61 Nm; its six values add up to 21.62 Nm (printed as "
                         "given)." if split == "multi_speed_high_load" else ""))
     return Table(header=header, rows=rows, kinds=kinds, notes=notes, repeat=2)
+
+
+def _best_values(models: list, n: int) -> dict[tuple[str, int], float]:
+    """The best converged value of each column of :func:`paper_form`, separately for the MAE and the Error rows:
+    ``("mae" | "pct", column 1..n+1) -> value``."""
+    best: dict[tuple[str, int], float] = {}
+    for _, r in models:
+        if tables_mod.row_status(r) != "ok":
+            continue
+        for j in range(1, n + 2):
+            for q, col in (("mae", f"mae{j}" if j <= n else "sum_mae"), ("pct", f"pct{j}" if j <= n else "mean_pct")):
+                v = _num(r.get(col))
+                if math.isfinite(v):
+                    best[(q, j)] = min(best.get((q, j), math.inf), v)
+    return best
+
+
+def _reference_rows(res: dict, split: str, task: str, n: int) -> list[list[Cell]]:
+    """The reference rows of :func:`paper_form`: the noise floor, and on simulated data the paper's published
+    values (forecast task, same number of joints)."""
+    rows: list[list[Cell]] = []
+    noise = R.default_noise(res)
+    floor = (res.get("noise_floor") or {}).get(f"{split}@{noise:g}") if noise is not None else None
+    if floor and len(floor.get("mae", [])) == n:
+        for q, what, key, tot in (("mae", "MAE [Nm]", "mae", "sum_mae"), ("pct", "Error [%]", "pct_max",
+                                                                          "mean_pct_max")):
+            vals = list(floor.get(key, [])) + [floor.get(tot)]
+            rows.append([Cell("noise floor (measured vs noise-free τ)" if q == "mae" else "", align="left"),
+                         Cell(what, align="left")]
+                        + [Cell("-" if not math.isfinite(_num(v)) else f"{_num(v):.2f}" if q == "mae"
+                                else f"{_num(v):.1f}") for v in vals])
+    ref = tables_mod.PAPER_TABLES.get(split)
+    if R.is_simulated(res) and ref is not None and task == "forecast" and len(ref["mae"]) == n:
+        model = "CNN-TCN optimised input" if split == "low_speed_multi_load" else "CNN-TCN"
+        for q, what in (("mae", "MAE [Nm]"), ("pct", "Error [%]")):
+            vals = list(ref[q]) + [sum(ref["mae"]) if q == "mae" else sum(ref["pct"]) / len(ref["pct"])]
+            rows.append([Cell(f"{model}, paper ({R.PAPER_LABEL})" if q == "mae" else "", align="left"),
+                         Cell(what, align="left")]
+                        + [Cell(f"{v:g}" if k < n else f"{v:.2f}" if q == "mae" else f"{v:.1f}")
+                           for k, v in enumerate(vals)])
+        for other, total in ref.get("other_sums", {}).items():
+            rows.append([Cell(f"{other} ({R.PAPER_LABEL})", align="left"), Cell("MAE [Nm]", align="left")]
+                        + [Cell("") for _ in range(n)] + [Cell(f"{total:g}")])
+    return rows
 
 
 def motion_table(res: dict, task: str, sections: bool = False) -> Table | None:

@@ -247,20 +247,7 @@ def _draw_part(flow, table: Table, cols: list[int], w: list[float], size: float,
     total = x - PAD - MARGIN_X
     aligns = {c: _col_align(table, c) for c in cols}
 
-    # header rows: (x0, x1, lines, ha) per cell
-    head: list[list[tuple[float, float, list[str], str]]] = []
-    for hi, hrow in enumerate(table.header):
-        cells, c = [], 0
-        for text, span in hrow:
-            span_cols = [cc for cc in range(c, c + span) if cc in xs]
-            c += span
-            if not span_cols or not text:
-                continue
-            x0, x1 = xs[span_cols[0]], xs[span_cols[-1]] + w[span_cols[-1]]
-            last = hi == len(table.header) - 1
-            ha = ("left" if aligns[span_cols[0]] == "left" else "right") if last and span == 1 else "center"
-            cells.append((x0, x1, wrap_words(text, x1 - x0, size, "bold"), ha))
-        head.append(cells)
+    head = _header_cells(table, xs, w, aligns, size)  # header rows: (x0, x1, lines, ha) per cell
     head_h = sum(max((len(c[2]) for c in cells), default=0) * line_h + (3 if cells else 0) for cells in head)
 
     def draw_header() -> None:
@@ -309,22 +296,50 @@ def _draw_part(flow, table: Table, cols: list[int], w: list[float], size: float,
                                           facecolor="0.94", edgecolor="none", zorder=-1))
         if kind == "reference" and (i == 0 or table.kind(i - 1) != "reference"):
             _rule(flow, MARGIN_X, MARGIN_X + total, flow.y + 1.0, 0.4)
-        for k, c in enumerate(cols):
-            cell = row[c] if c < len(row) else Cell("")
-            if not cell.show or not cell.text:
-                continue
-            style: dict = {"weight": "bold" if cell.bold else "normal"}
-            if cell.color:
-                style["color"] = cell.color
-            if kind == "reference":
-                style.update(color="0.35", style="italic")
-            ha = "left" if cell.align == "left" else "right"
-            xx = xs[c] if ha == "left" else xs[c] + w[c]
-            for j, line in enumerate(texts[k].split("\n")):
-                _text(flow, xx, flow.y - j * line_h, line, size, ha=ha, **style)
+        _draw_cells(flow, row, cols, texts, xs, w, kind, size)
         flow.y -= h
     _rule(flow, MARGIN_X, MARGIN_X + total, flow.y + 0.15 * size, 0.7)
     flow.y -= 3
+
+
+def _header_cells(table: Table, xs: dict[int, float], w: list[float], aligns: dict[int, str],
+                  size: float) -> list[list[tuple[float, float, list[str], str]]]:
+    """The header rows of :func:`_draw_part` over the columns placed at ``xs``: ``(x0, x1, lines, ha)`` per cell
+    (a spanning cell centred over its columns, the last row aligned as its column)."""
+    head: list[list[tuple[float, float, list[str], str]]] = []
+    for hi, hrow in enumerate(table.header):
+        cells, c = [], 0
+        for text, span in hrow:
+            span_cols = [cc for cc in range(c, c + span) if cc in xs]
+            c += span
+            if not span_cols or not text:
+                continue
+            x0, x1 = xs[span_cols[0]], xs[span_cols[-1]] + w[span_cols[-1]]
+            last = hi == len(table.header) - 1
+            ha = ("left" if aligns[span_cols[0]] == "left" else "right") if last and span == 1 else "center"
+            cells.append((x0, x1, wrap_words(text, x1 - x0, size, "bold"), ha))
+        head.append(cells)
+    return head
+
+
+def _draw_cells(flow, row: list[Cell], cols: list[int], texts: list[str], xs: dict[int, float], w: list[float],
+                kind: str, size: float) -> None:
+    """One row's cells of :func:`_draw_part` (``texts``: each column's wrapped text; a reference row grey and
+    italic)."""
+    line_h = size * LEADING
+    for k, c in enumerate(cols):
+        cell = row[c] if c < len(row) else Cell("")
+        if not cell.show or not cell.text:
+            continue
+        style: dict = {"weight": "bold" if cell.bold else "normal"}
+        if cell.color:
+            style["color"] = cell.color
+        if kind == "reference":
+            style.update(color="0.35", style="italic")
+        ha = "left" if cell.align == "left" else "right"
+        xx = xs[c] if ha == "left" else xs[c] + w[c]
+        for j, line in enumerate(texts[k].split("\n")):
+            _text(flow, xx, flow.y - j * line_h, line, size, ha=ha, **style)
 
 
 def _rule(flow, x0: float, x1: float, y: float, lw: float) -> None:

@@ -244,21 +244,7 @@ def read_csv_rows(path: str | os.PathLike, names: Sequence[str] | None = None, h
         check_unique_names(file, names, where=f"the header (line {h + 1})")
         start = h + 1
     if names is None:
-        if not nonblank:
-            raise BadInputError(f"{file}: empty file")
-        widths = [len(lines[k].split(",")) for k in nonblank]
-        accepted = sorted(n_cols if n_cols is not None else (column_names or {}))
-        counts = Counter(w for w in widths if not accepted or w in accepted)
-        if not counts:
-            raise BadInputError(f"{file}: row {nonblank[0] + 1} has {widths[0]} fields; expected one of "
-                                f"{accepted} (no row of the file has an accepted field count)",
-                                [Defect(file, nonblank[0] + 1, "<row>", str(widths[0]),
-                                        f"expected {accepted} fields")])
-        width = max(counts, key=lambda w: (counts[w], -widths.index(w)))
-        if column_names is not None and width in column_names:
-            names = list(column_names[width])
-        else:
-            names = [f"c{k}" for k in range(width)]
+        names = _headerless_names(file, lines, nonblank, n_cols, column_names)
     names = list(names)
     C = len(names)
     rows, data, defects = [], [], []
@@ -290,6 +276,26 @@ def read_csv_rows(path: str | os.PathLike, names: Sequence[str] | None = None, h
     row_numbers = np.asarray(rows, dtype=np.int64)
     _refuse_non_numeric_columns(file, names, row_numbers, defects)
     return names, arr, row_numbers, defects
+
+
+def _headerless_names(file: str, lines: list[str], nonblank: list[int], n_cols: Sequence[int] | None,
+                      column_names: Mapping[int, Sequence[str]] | None) -> list[str]:
+    """The column names of a file without a header (:func:`read_csv_rows`): the most common field count among the
+    accepted widths (the first such row breaks ties), named by ``column_names`` or ``c0, c1, ...``."""
+    if not nonblank:
+        raise BadInputError(f"{file}: empty file")
+    widths = [len(lines[k].split(",")) for k in nonblank]
+    accepted = sorted(n_cols if n_cols is not None else (column_names or {}))
+    counts = Counter(w for w in widths if not accepted or w in accepted)
+    if not counts:
+        raise BadInputError(f"{file}: row {nonblank[0] + 1} has {widths[0]} fields; expected one of "
+                            f"{accepted} (no row of the file has an accepted field count)",
+                            [Defect(file, nonblank[0] + 1, "<row>", str(widths[0]),
+                                    f"expected {accepted} fields")])
+    width = max(counts, key=lambda w: (counts[w], -widths.index(w)))
+    if column_names is not None and width in column_names:
+        return list(column_names[width])
+    return [f"c{k}" for k in range(width)]
 
 
 def validate_signals(file: str, rows: np.ndarray, t: np.ndarray, q: np.ndarray, qd: np.ndarray,

@@ -534,16 +534,7 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
     """
     m: RawManifest = _validate(RawManifest, raw, file)  # type: ignore[assignment]
     name = m.name or root.resolve().name
-    origin = "SIMULATED data" if m.simulated else "MEASURED data"
-    label = m.label
-    if label is None:
-        label = f"{origin} ({name})"
-    else:
-        other = "MEASURED data" if m.simulated else "SIMULATED data"
-        if label.upper().startswith(other.upper()):
-            raise _error(file, "label", f"= {label!r} contradicts 'simulated' = {str(m.simulated).lower()}")
-        if not label.startswith(origin):
-            label = f"{origin} ({label})"
+    label = _label(m, name, file)
     rate = m.rate_hz
     rob = m.robot
     urdf = _folder_file(file, root, rob.urdf, "robot.urdf")
@@ -562,7 +553,34 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
         frac = RawValidation.model_fields["fraction"].default
     if not frac < 1:
         raise _error(file, "validation.fraction", f"= {frac:g}: expected a fraction in (0, 1)")
-    # clips
+    clips, names = _clips(m, file, root)
+    splits = _splits(m, file, name, clips, names)
+    return Manifest(file=file, root=root, name=name, label=label, description=str(m.description),
+                    simulated=m.simulated, rate_hz=rate, urdf=urdf, robot_name=rob.name, drive_gains=rob.drive_gains,
+                    lock_joints=rob.lock_joints, base_link=rob.base_link, tip_link=rob.tip_link,
+                    remove_bodies=tuple(rob.remove_bodies), cutoff_hz=cutoff, order=int(m.acceleration.order),
+                    val_by=m.validation.by, val_fraction=frac, repair=m.repair,
+                    clips=tuple(clips), splits=splits, resample_hz=resample)
+
+
+def _label(m: RawManifest, name: str, file: Path) -> str:
+    """The data's label, prefixed with its origin (MEASURED / SIMULATED data); one naming the other origin is an
+    error."""
+    origin = "SIMULATED data" if m.simulated else "MEASURED data"
+    label = m.label
+    if label is None:
+        return f"{origin} ({name})"
+    other = "MEASURED data" if m.simulated else "SIMULATED data"
+    if label.upper().startswith(other.upper()):
+        raise _error(file, "label", f"= {label!r} contradicts 'simulated' = {str(m.simulated).lower()}")
+    if not label.startswith(origin):
+        label = f"{origin} ({label})"
+    return label
+
+
+def _clips(m: RawManifest, file: Path, root: Path) -> tuple[list[ClipSpec], dict[str, int]]:
+    """The clips of the manifest and their names -> index: each file in the folder, one clip per file, unique
+    names."""
     clips: list[ClipSpec] = []
     names: dict[str, int] = {}
     files: dict[Path, int] = {}  # resolved path -> clip index: a file is one clip (no leak under another name)
@@ -581,7 +599,14 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
                                                "unique")
         names[nm] = k
         clips.append(ClipSpec(c.file, nm, c.role, c.speed_pct, c.load_kg))
-    # splits
+    return clips, names
+
+
+def _splits(m: RawManifest, file: Path, name: str, clips: list[ClipSpec],
+            names: dict[str, int]) -> dict[str, SplitSpec]:
+    """The splits of the manifest (default: one ``all`` split, the training clips -> the test clips): each part a
+    list of clip names or a rule selecting at least one clip; no clip in both parts; folds no more than the
+    training clips."""
     splits: dict[str, SplitSpec] = {}
     sp_raw = m.splits
     if sp_raw is None:
@@ -621,9 +646,4 @@ def parse_manifest(raw: dict, file: Path, root: Path) -> Manifest:
                 raise _error(file, where, f"has clip(s) {sorted(both)} in both train and test")
         splits[str(sname)] = SplitSpec(str(sname), s.title or str(sname), parts["train"], parts.get("test"),
                                        s.validation, s.folds, s.regime or "")
-    return Manifest(file=file, root=root, name=name, label=label, description=str(m.description),
-                    simulated=m.simulated, rate_hz=rate, urdf=urdf, robot_name=rob.name, drive_gains=rob.drive_gains,
-                    lock_joints=rob.lock_joints, base_link=rob.base_link, tip_link=rob.tip_link,
-                    remove_bodies=tuple(rob.remove_bodies), cutoff_hz=cutoff, order=int(m.acceleration.order),
-                    val_by=m.validation.by, val_fraction=frac, repair=m.repair,
-                    clips=tuple(clips), splits=splits, resample_hz=resample)
+    return splits

@@ -14,7 +14,7 @@ import logging
 
 import numpy as np
 
-from benchmark.clip_identification import VARIANTS  # noqa: F401 (re-exported; the one definition)
+from benchmark.clip_identification import VARIANTS
 from benchmark.data.store import config_hash
 from benchmark.stages.results import ExcitationResults
 from identification.files import atomic_write_json
@@ -62,23 +62,16 @@ def identification_stage(ctx, excitation=None) -> dict:
     ``ctx``: the :class:`~benchmark.stages.context.RunContext`; ``excitation``: the excitation stage's design (a
     simulator runs it), or None. Returns ``{"title", "text", "validation", "models", "payload"}``; the whole result
     (``raw``) goes to ``<out>/identification.json``."""
-    from benchmark.clip_identification import format_report, identify_samples, jsonable, samples_of
+    from benchmark.clip_identification import format_report, jsonable
 
     runs = ctx.dataset.identification_runs(ctx.cfg, ctx.splits[ctx.base_variant], excitation)
     robot = ctx.robot
-    train = samples_of(runs.train, runs.filter, runs.cutoff_hz, references=False)
-    val = samples_of([c for clips in runs.validation.values() for c in clips], runs.filter, runs.cutoff_hz)
-    parts = None
-    if len(runs.validation) > 1:  # the pooled samples are the sets one after the other
-        bounds = np.cumsum([0] + [sum(len(c) for c in clips) for clips in runs.validation.values()])
-        rows = np.arange(len(val))
-        parts = {name: (rows >= a) & (rows < b) for name, a, b in zip(runs.validation, bounds[:-1], bounds[1:])}
-    res = identify_samples(robot, train, val, VARIANTS, rotor_inertia=runs.rotor_inertia, moving=True,
-                           reference_labels=runs.reference_labels, val_parts=parts, prior_label=runs.prior_label)
+    res = identify_runs(robot, runs)
     lines = [runs.header, *runs.notes, format_report(res)]
     payload = {}
     for pair in runs.payload:
-        est = _payload(robot, pair, runs)
+        est = payload_estimate(robot, pair, filter=runs.filter, cutoff_hz=runs.cutoff_hz,
+                               rotor_inertia=runs.rotor_inertia)
         payload[pair.label] = est
         ref = "" if pair.known_kg is None else (f" ({pair.known_text} {pair.known_kg:g} kg, "
                                                f"{est['error_pct']:+.1f}%)")
@@ -95,16 +88,42 @@ def identification_stage(ctx, excitation=None) -> dict:
     return out
 
 
-def _payload(robot, pair, runs) -> dict:
+def identify_runs(robot, runs, variants=VARIANTS) -> dict:
+    """The identification chain on a dataset's :class:`~benchmark.datasets.base.IdentificationRuns`, shared by this
+    stage and ``python -m benchmark identify-ur10e`` (:func:`benchmark.ur10e_identification.run`).
+
+    Samples of the training runs and the validation sets (acceleration: ``runs.filter`` Butterworth at
+    ``runs.cutoff_hz`` + difference), then the ``identify`` core
+    (:func:`benchmark.clip_identification.identify_samples`) with every variant of ``variants``: the prior row, the
+    reference rows, all and moving samples; several validation sets are pooled and also scored one by one. Returns
+    the result of :func:`~benchmark.clip_identification.identify_samples`."""
+    from benchmark.clip_identification import identify_samples, samples_of
+
+    train = samples_of(runs.train, runs.filter, runs.cutoff_hz, references=False)
+    val = samples_of([c for clips in runs.validation.values() for c in clips], runs.filter, runs.cutoff_hz)
+    parts = None
+    if len(runs.validation) > 1:  # the pooled samples are the sets one after the other
+        bounds = np.cumsum([0] + [sum(len(c) for c in clips) for clips in runs.validation.values()])
+        rows = np.arange(len(val))
+        parts = {name: (rows >= a) & (rows < b) for name, a, b in zip(runs.validation, bounds[:-1], bounds[1:])}
+    return identify_samples(robot, train, val, variants, rotor_inertia=runs.rotor_inertia, moving=True,
+                            reference_labels=runs.reference_labels, val_parts=parts, prior_label=runs.prior_label)
+
+
+def payload_estimate(robot, pair, *, filter: str = "zero_phase", cutoff_hz: float = 2.0,
+                     rotor_inertia: bool = False) -> dict:
     """The payload estimate of one :class:`~benchmark.datasets.base.PayloadPair` (point mass, shared base
-    parameters, viscous/Coulomb friction)."""
+    parameters, viscous/Coulomb friction; acceleration ``filter`` Butterworth at ``cutoff_hz`` + difference), shared
+    by this stage and ``python -m benchmark identify-ur10e`` (:func:`benchmark.ur10e_identification.payload_estimates`).
+    Returns ``{"mass_kg", "mass_se_kg", "com_m", "com_se_m", "files"}``, with ``"known_kg"`` and ``"error_pct"``
+    where the pair states its payload."""
     from benchmark.clip_identification import samples_of
     from identification.payload import identify_payload
 
-    u = samples_of([pair.unloaded], runs.filter, runs.cutoff_hz, references=False)
-    lo = samples_of([pair.loaded], runs.filter, runs.cutoff_hz, references=False)
+    u = samples_of([pair.unloaded], filter, cutoff_hz, references=False)
+    lo = samples_of([pair.loaded], filter, cutoff_hz, references=False)
     est = identify_payload(robot, (u.q, u.qd, u.qdd, u.tau), (lo.q, lo.qd, lo.qdd, lo.tau),
-                           friction="viscous_coulomb", rotor_inertia=runs.rotor_inertia)
+                           friction="viscous_coulomb", rotor_inertia=rotor_inertia)
     out = {"mass_kg": float(est.mass), "mass_se_kg": float(est.mass_se), "com_m": np.asarray(est.com).tolist(),
            "com_se_m": np.asarray(est.com_se).tolist(), "files": [u.files[0], lo.files[0]]}
     if pair.known_kg is not None:
