@@ -2,7 +2,8 @@
 
 Both learn ``Y (N, n) = f(X (N, d))`` with one independent model per output column (per joint) and standardise
 ``X`` and ``Y`` on the training data; the GP also gives a predictive standard deviation in the units of ``Y``.
-They are the residual learners of :mod:`learners.semiparametric`; they know nothing of windows or tasks.
+They know nothing of windows or tasks; :class:`KernelPredictor` (end of the module) is their window predictor, the
+residual learner of the compositions ``gp_residual``, ``rff_residual`` and ``gp`` (:mod:`learners.residual`).
 
 * :class:`SparseGP`: SGPR (Titsias 2009, the collapsed variational bound), ARD squared-exponential kernel
   ``s^2 exp(-|(x - x') / l|^2 / 2)`` per output. Kernel hyperparameters (``l`` per input, ``s``, noise) and the
@@ -26,6 +27,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+from learners.base import Predictor
+from learners.windows import WindowSet, is_forecast
 
 
 def _standardise(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -301,3 +305,132 @@ class RandomFeatures:
         for k in self._STATE:
             setattr(self, k, state[k])
         return self
+
+
+# --- the window predictor of both kernels ---------------------------------------------------------------------------
+KERNELS = ("gp", "rff")
+FEATURES = ("state", "history", "physics")
+#: velocity scale of the smooth Coulomb sign feature tanh(qd / QD_SIGN) [rad/s]
+QD_SIGN = 0.02
+
+
+def features(ws: WindowSet, kind: str = "state", cls: np.ndarray | None = None) -> np.ndarray:
+    """Inputs of the kernel learners ``(B, F)``, from the window only (every predictor sees the information set of
+    its task; the kinematics are those of the window's last row: ``t+1`` in inverse dynamics and
+    ``forecast_planned``, ``t`` in the causal forecast):
+
+    * ``"state"``: ``sin q, cos q, qd, qdd, tanh(qd / QD_SIGN)`` per joint (5 n); forecast tasks add the measured
+      ``tau(t)`` and ``tau(t) - tau(t-1)`` (7 n).
+    * ``"history"``: ``"state"`` + per joint the window's mean velocity (a filtered past velocity) and the velocity
+      at the window's first row (the motion history the window holds) (+ 2 n).
+    * ``"physics"``: ``"history"`` + per joint the identified model's torque ``cls`` [Nm] (B, n) at the last row
+      and ``|cls| tanh(qd / QD_SIGN)`` (a load-dependent friction term, as in harmonic drives) (+ 2 n).
+    """
+    if kind not in FEATURES:
+        raise ValueError(f"features must be one of {FEATURES}, got {kind!r}")
+    if kind == "physics" and cls is None:
+        raise ValueError("features='physics' needs the identified model's torque: a composition with "
+                         "mean='physics' hands it over (WindowSet.prior)")
+    n = ws.n_joints
+    last = np.asarray(ws.x[:, -1], dtype=np.float64)
+    q, qd, qdd = last[:, :n], last[:, n:2 * n], last[:, 2 * n:3 * n]
+    cols = [np.sin(q), np.cos(q), qd, qdd, np.tanh(qd / QD_SIGN)]
+    if is_forecast(ws.task):
+        tau = last[:, 3 * n:4 * n]
+        cols += [tau, tau - np.asarray(ws.x[:, -2, 3 * n:4 * n], dtype=np.float64)]
+    if kind in ("history", "physics"):
+        qd_all = np.asarray(ws.x[:, :, n:2 * n], dtype=np.float64)
+        cols += [qd_all.mean(axis=1), qd_all[:, 0]]
+    if kind == "physics":
+        cols += [cls, np.abs(cls) * np.tanh(qd / QD_SIGN)]
+    return np.concatenate(cols, axis=1)
+
+
+class KernelPredictor(Predictor):
+    """A kernel model of the window's target [Nm] on :func:`features`: ``kernel="gp"`` a :class:`SparseGP`
+    (``n_inducing``, ``hyper_samples``, ``iterations``), ``kernel="rff"`` a :class:`RandomFeatures` ridge
+    (``n_features``; bandwidth and ridge weight chosen on the validation windows). ``max_fit_samples``: training
+    windows it is fitted on (a fixed random subset drawn with ``seed``; None: all). Without validation windows
+    the last 20 % of the training windows validate and the model is fitted on the rest.
+
+    On its own it learns the torque; as the residual learner of :class:`learners.residual.ResidualModel` it learns
+    the mean's residual, and ``features="physics"`` reads the mean's torque the composition hands over
+    (``WindowSet.prior``)."""
+
+    family = "other"  # a part of the kernel compositions (learners.registry.PARTS), not a benchmark row
+
+    def __init__(self, *, kernel: str = "gp", features: str = "state", n_inducing: int = 96,
+                 hyper_samples: int = 1500, iterations: int = 60, n_features: int = 500,
+                 max_fit_samples: int | None = 60000, seed: int = 0) -> None:
+        self.kernel = kernel
+        self.features = features
+        self.n_inducing = n_inducing
+        self.hyper_samples = hyper_samples
+        self.iterations = iterations
+        self.n_features = n_features
+        self.max_fit_samples = max_fit_samples
+        self.seed = seed
+
+    @property
+    def needs_prior(self) -> bool:
+        """Does it read the mean's torque ``WindowSet.prior`` (``features="physics"``)?"""
+        return self.features == "physics"
+
+    def _learner(self) -> SparseGP | RandomFeatures:
+        if self.kernel == "gp":
+            return SparseGP(n_inducing=self.n_inducing, hyper_samples=self.hyper_samples,
+                            iterations=self.iterations, lr=0.08, max_samples=None, seed=self.seed)
+        return RandomFeatures(n_features=self.n_features, seed=self.seed)
+
+    def _x(self, ws: WindowSet) -> np.ndarray:
+        if self.needs_prior and ws.prior is None:
+            raise ValueError(f"{type(self).__name__}: features='physics' needs the mean's torque (WindowSet.prior): "
+                             f"use it as the residual of a composition with mean='physics'")
+        return features(ws, self.features, ws.prior)
+
+    def fit(self, train: WindowSet, val: WindowSet | None = None) -> KernelPredictor:
+        for name, value, allowed in (("kernel", self.kernel, KERNELS), ("features", self.features, FEATURES)):
+            if value not in allowed:
+                raise ValueError(f"{type(self).__name__}: {name} must be one of {allowed}, got {value!r}")
+        self._check_fit(train, val, need_tau_last=False)
+        idx = np.arange(len(train))
+        x_all, y_all = self._x(train), np.asarray(train.y, dtype=np.float64)
+        if val is None:  # the last block validates, as the networks do
+            n_val = max(1, int(round(0.2 * len(train))))
+            idx, idx_val = idx[:-n_val], idx[-n_val:]
+            x_val, y_val = x_all[idx_val], y_all[idx_val]
+        else:
+            x_val, y_val = self._x(val), np.asarray(val.y, dtype=np.float64)
+        if self.max_fit_samples is not None and idx.size > self.max_fit_samples:
+            rng = np.random.default_rng(self.seed)
+            idx = np.sort(rng.choice(idx, size=self.max_fit_samples, replace=False))
+        learner = self._learner()
+        if self.kernel == "gp":
+            learner.fit(x_all[idx], y_all[idx])
+        else:
+            learner.fit(x_all[idx], y_all[idx], x_val, y_val)
+        self.learner_ = learner
+        self.task_, self.n_joints_, self.window_ = train.task, train.n_joints, int(train.x.shape[1])
+        return self
+
+    def predict(self, ws: WindowSet) -> np.ndarray:
+        """The target [Nm] (B, n)."""
+        self._check_fitted()
+        self._check(ws)
+        return self.learner_.predict(self._x(ws))
+
+    def predict_std(self, ws: WindowSet) -> np.ndarray | None:
+        """The GP's noisy predictive std [Nm] (B, n) (uncalibrated); None for the ridge."""
+        self._check_fitted()
+        self._check(ws)
+        if not isinstance(self.learner_, SparseGP):
+            return None
+        return self.learner_.predict(self._x(ws), return_std=True)[1]
+
+    def _get_state(self) -> dict[str, Any]:
+        return {"task_": self.task_, "n_joints_": self.n_joints_, "window_": self.window_,
+                "learner_": self.learner_.get_state()}
+
+    def _set_state(self, state: dict[str, Any]) -> None:
+        self.task_, self.n_joints_, self.window_ = state["task_"], state["n_joints_"], state["window_"]
+        self.learner_ = self._learner().set_state(state["learner_"])

@@ -2,12 +2,12 @@
 
 The reference's exact layer sizes are not restated in the CNN-TCN paper; the choices below are ours and documented:
 
-* :class:`LSTMPredictor` (``"lstm"``): a plain 2-layer LSTM, 64 hidden units, Linear on the last step.
+* :class:`LSTMPredictor` (``"lstm"``): a plain 2-layer LSTM, 64 hidden units, Linear on the last step; with a
+  front convolution (``"cnn_lstm"``): causal Conv1d(F -> 64, kernel 3) + ReLU, then a 1-layer LSTM with 64 hidden
+  units, Linear on the last step.
 * :class:`McLSTMPredictor` (``"mc_lstm"``, multi-channel LSTM): one LSTM channel per joint fed that joint's own
   signals (q, qd, qdd and, in the forecast task, tau; 32 hidden units each), the last hidden states of all channels
   concatenated -> Linear(n*32, 64) -> ReLU -> Linear(64, n).
-* :class:`CNNLSTMPredictor` (``"cnn_lstm"``): causal Conv1d(F -> 64, kernel 3) + ReLU, then a 1-layer LSTM with 64
-  hidden units, Linear on the last step.
 
 All are causal (unidirectional). Networks take ``(B, F, W)`` standardised windows like the TCNs.
 """
@@ -69,49 +69,13 @@ class McLSTMNet(nn.Module):
 
 
 class LSTMPredictor(NetworkPredictor):
-    """Plain LSTM (``layers`` x ``hidden``), Linear to n torques."""
+    """(Optional causal Conv1d(F -> ``conv_channels``, ``conv_kernel``) + ReLU), an LSTM (``layers`` x ``hidden``),
+    Linear to n torques: the plain LSTM with ``conv_channels=None`` (registry ``lstm``), the CNN-LSTM with a
+    front convolution (registry ``cnn_lstm``: 64 channels, 1 layer)."""
 
-    def __init__(self, *, hidden: int = 64, layers: int = 2, target: str = "absolute", inputs: str = "raw",
-                 linear_skip: bool | str = True, fast: bool = True, seed: int = 0,
+    def __init__(self, *, conv_channels: int | None = None, conv_kernel: int = 3, hidden: int = 64, layers: int = 2,
+                 target: str = "absolute", inputs: str = "raw", linear_skip: bool | str = True, seed: int = 0,
                  training: Training = DEFAULT_TRAINING) -> None:
-        self.hidden = hidden
-        self.layers = layers
-        self.target = target
-        self.inputs = inputs
-        self.linear_skip = linear_skip
-        self.fast = fast
-        self.seed = seed
-        self.training = training
-
-    def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
-        return LSTMNet(n_features, n_joints, self.hidden, self.layers)
-
-
-class McLSTMPredictor(NetworkPredictor):
-    """Multi-channel LSTM after ref. [14]: one LSTM (``hidden`` units) per joint, dense head (``dense`` units)."""
-
-    def __init__(self, *, hidden: int = 32, dense: int = 64, target: str = "absolute", inputs: str = "raw",
-                 linear_skip: bool | str = True, fast: bool = True, seed: int = 0,
-                 training: Training = DEFAULT_TRAINING) -> None:
-        self.hidden = hidden
-        self.dense = dense
-        self.target = target
-        self.inputs = inputs
-        self.linear_skip = linear_skip
-        self.fast = fast
-        self.seed = seed
-        self.training = training
-
-    def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
-        return McLSTMNet(n_joints, n_features // n_joints, self.hidden, self.dense)
-
-
-class CNNLSTMPredictor(NetworkPredictor):
-    """CNN-LSTM after ref. [14]: causal Conv1d(F -> ``conv_channels``, ``conv_kernel``) + ReLU, LSTM, Linear."""
-
-    def __init__(self, *, conv_channels: int = 64, conv_kernel: int = 3, hidden: int = 64, layers: int = 1,
-                 target: str = "absolute", inputs: str = "raw", linear_skip: bool | str = True, fast: bool = True,
-                 seed: int = 0, training: Training = DEFAULT_TRAINING) -> None:
         self.conv_channels = conv_channels
         self.conv_kernel = conv_kernel
         self.hidden = hidden
@@ -119,9 +83,25 @@ class CNNLSTMPredictor(NetworkPredictor):
         self.target = target
         self.inputs = inputs
         self.linear_skip = linear_skip
-        self.fast = fast
         self.seed = seed
         self.training = training
 
     def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
         return LSTMNet(n_features, n_joints, self.hidden, self.layers, self.conv_channels, self.conv_kernel)
+
+
+class McLSTMPredictor(NetworkPredictor):
+    """Multi-channel LSTM after ref. [14]: one LSTM (``hidden`` units) per joint, dense head (``dense`` units)."""
+
+    def __init__(self, *, hidden: int = 32, dense: int = 64, target: str = "absolute", inputs: str = "raw",
+                 linear_skip: bool | str = True, seed: int = 0, training: Training = DEFAULT_TRAINING) -> None:
+        self.hidden = hidden
+        self.dense = dense
+        self.target = target
+        self.inputs = inputs
+        self.linear_skip = linear_skip
+        self.seed = seed
+        self.training = training
+
+    def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
+        return McLSTMNet(n_joints, n_features // n_joints, self.hidden, self.dense)

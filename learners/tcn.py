@@ -183,39 +183,19 @@ def count_parameters(module: nn.Module) -> int:
 
 
 # --- predictors --------------------------------------------------------------------------------------------------
-class TCNPredictor(NetworkPredictor):
-    """TCN: causal dilated residual blocks (kernel 3, dilations 1,2,4,8, dropout 0.2, ReLU), Linear to n torques.
-
-    ``channels``: width of every block. ``target``, ``linear_skip``, ``fast``, ``seed``, ``training``: see
-    :class:`learners.trainer.NetworkPredictor`.
-    """
-
-    def __init__(self, *, channels: int = 64, kernel_size: int = 3, dilations: Sequence[int] = (1, 2, 4, 8),
-                 dropout: float = 0.2, target: str = "absolute", inputs: str = "raw", linear_skip: bool | str = True,
-                 fast: bool = True, seed: int = 0, training: Training = DEFAULT_TRAINING) -> None:
-        self.channels = channels
-        self.kernel_size = kernel_size
-        self.dilations = dilations
-        self.dropout = dropout
-        self.target = target
-        self.inputs = inputs
-        self.linear_skip = linear_skip
-        self.fast = fast
-        self.seed = seed
-        self.training = training
-
-    def _build_module(self, n_features: int, n_joints: int) -> nn.Module:
-        return TCNNet(n_features, n_joints, self.channels, self.kernel_size, self.dilations, self.dropout,
-                      fast=self.fast)
-
-
 class CNNTCNPredictor(NetworkPredictor):
-    """CNN-TCN as the paper's Fig. 4: causal Conv1d(F -> 64, kernel 3) + ReLU, the TCN, Linear to n torques."""
+    """CNN-TCN as the paper's Fig. 4: causal Conv1d(F -> ``conv_channels``, ``conv_kernel``) + ReLU, the TCN (causal
+    dilated residual blocks of ``channels``, ``kernel_size``, ``dilations``, ``dropout``, ReLU), Linear to n
+    torques. ``conv_channels=None``: no front convolution, the plain TCN (registry ``tcn``). ``target``,
+    ``inputs``, ``linear_skip``, ``seed``, ``training``: see :class:`learners.trainer.NetworkPredictor`.
 
-    def __init__(self, *, conv_channels: int = 64, conv_kernel: int = 3, channels: int = 64, kernel_size: int = 3,
-                 dilations: Sequence[int] = (1, 2, 4, 8), dropout: float = 0.2, target: str = "absolute",
-                 inputs: str = "raw", linear_skip: bool | str = True, fast: bool = True, seed: int = 0,
-                 training: Training = DEFAULT_TRAINING) -> None:
+    The one constructor of the TCN family: ``tcn``, ``cnn_tcn``, ``cnn_tcn_rf`` and the optimised-input
+    :class:`JointwiseCNNTCNPredictor` (``cnn_tcn_opt``) differ in the registry's options only."""
+
+    def __init__(self, *, conv_channels: int | None = 64, conv_kernel: int = 3, channels: int = 64,
+                 kernel_size: int = 3, dilations: Sequence[int] = (1, 2, 4, 8), dropout: float = 0.2,
+                 target: str = "absolute", inputs: str = "raw", linear_skip: bool | str = True, fast: bool = True,
+                 seed: int = 0, training: Training = DEFAULT_TRAINING) -> None:
         self.conv_channels = conv_channels
         self.conv_kernel = conv_kernel
         self.channels = channels
@@ -234,30 +214,18 @@ class CNNTCNPredictor(NetworkPredictor):
                       front_channels=self.conv_channels, front_kernel=self.conv_kernel, fast=self.fast)
 
 
-class JointwiseCNNTCNPredictor(NetworkPredictor):
+#: the optimised-input CNN-TCN's options (paper Sec. V.B, Table II): half the channels, kernel 2, dilations 1,2,4
+JOINTWISE_OPTIONS = {"conv_channels": 32, "conv_kernel": 2, "channels": 32, "kernel_size": 2, "dilations": (1, 2, 4)}
+
+
+class JointwiseCNNTCNPredictor(CNNTCNPredictor):
     """CNN-TCN with the optimised input (Section V.B, Table II): one CNN-TCN per joint ``i`` fed joints ``i..n``
-    of every signal, half the channels (32), kernel 2 (front conv and TCN), dilations 1, 2, 4, one output each.
+    of every signal, one output each; the registry's ``cnn_tcn_opt`` gives it the paper's sizes
+    (:data:`JOINTWISE_OPTIONS`: half the channels (32), kernel 2 (front conv and TCN), dilations 1, 2, 4).
 
     The ``n`` models share nothing; they are trained together on the summed MSE, which for disjoint parameters and
     Adam equals training each on its own with the same batches (early stopping is common to all).
     """
-
-    def __init__(self, *, conv_channels: int = 32, conv_kernel: int = 2, channels: int = 32, kernel_size: int = 2,
-                 dilations: Sequence[int] = (1, 2, 4), dropout: float = 0.2, target: str = "absolute",
-                 inputs: str = "raw", linear_skip: bool | str = True, fast: bool = True, seed: int = 0,
-                 training: Training = DEFAULT_TRAINING) -> None:
-        self.conv_channels = conv_channels
-        self.conv_kernel = conv_kernel
-        self.channels = channels
-        self.kernel_size = kernel_size
-        self.dilations = dilations
-        self.dropout = dropout
-        self.target = target
-        self.inputs = inputs
-        self.linear_skip = linear_skip
-        self.fast = fast
-        self.seed = seed
-        self.training = training
 
     def _skip_mask(self, n_features: int, n_joints: int, window: int) -> torch.Tensor:
         """Output ``i``'s skip path sees joints ``i..n`` only, as its network (the optimised input)."""
@@ -276,7 +244,7 @@ def parameter_report(n_joints: int = 6, task: str = "forecast") -> str:
     s = 4 if task.startswith("forecast") else 3
     f = s * n_joints
     normal = count_parameters(CNNTCNPredictor()._build_module(f, n_joints))
-    joint = JointwiseCNNTCNPredictor()._build_module(f, n_joints)
+    joint = JointwiseCNNTCNPredictor(**JOINTWISE_OPTIONS)._build_module(f, n_joints)
     per = [count_parameters(net) for net in joint.nets]
     lines = [f"CNN-TCN parameters ({task}, {f} input features): normal input {normal:,}",
              "optimised input, per joint model: " + ", ".join(f"J{i + 1} {p:,} ({p / normal:.1%})"

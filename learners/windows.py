@@ -50,6 +50,9 @@ class WindowSet:
     tau_last: np.ndarray | None = None  # (B, n) torque at t (forecast task), for persistence and increments
     clip_id: np.ndarray | None = None  # (B,) which clip each window came from
     moving: np.ndarray | None = None  # (B,) bool, the arm moves at t+1
+    #: (B, n) Nm, a mean model's torque at the window's last row, computed from the window: what a composition
+    #: (:class:`learners.residual.ResidualModel`) hands its residual learner as a feature; None elsewhere
+    prior: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.x.shape[0])

@@ -118,16 +118,16 @@ def test_hybrid_learns_the_physics_residual(robot, tmp_path) -> None:
     cls = make("rigid_body_ols", friction="none", robot=robot).fit(ws)
     assert np.allclose(h.physics_.predict(ws), cls.predict(ws))
     # the network's target is the residual: its scale is the noise (0.05 Nm), not the torque (tens of Nm)
-    assert np.all(h.net_.y_scaler_.std < 0.2)
+    assert np.all(h.residual_.y_scaler_.std < 0.2)
     err = np.abs(h.predict(ws) - ws.y).mean()
     assert err < 0.5 and err < 0.02 * np.abs(ws.y).mean()
     h.save(tmp_path / "h.pt")
     assert np.array_equal(load(tmp_path / "h.pt").predict(ws), h.predict(ws))
     inc = make("hybrid_inc", method="ols", friction="none", robot=robot, conv_channels=8, channels=8,
                max_epochs=3, progress=False, n_threads=1).fit(ws)
-    z = inc.net_.predict_standardised(ws)
+    z = inc.residual_.predict_standardised(ws)
     base = ws.tau_last + inc.physics_.cls_rows(ws)[0] - inc.physics_.cls_rows(ws)[1]
-    assert np.allclose(inc.predict(ws), inc.shrink_ * inc.net_.y_scaler_.inverse(z) + base)
+    assert np.allclose(inc.predict(ws), inc.shrink_ * inc.residual_.y_scaler_.inverse(z) + base)
     assert np.all((inc.shrink_ >= 0) & (inc.shrink_ <= 1))
 
 
@@ -136,7 +136,7 @@ def test_hybrid_is_its_parts_composed_bit_for_bit(robot) -> None:
     fitted by hand give the same predictions to the bit (an independent oracle of the composition)."""
     from dataclasses import replace
 
-    from learners.physics import fit_shrinkage
+    from learners.residual import fit_shrinkage
 
     rng = np.random.default_rng(7)
     q, qd, qdd, tau = trajectory(robot, 300, seed=2)
@@ -156,11 +156,6 @@ def test_hybrid_is_its_parts_composed_bit_for_bit(robot) -> None:
         assert np.array_equal(h.shrink_, s), name
         expected = cls.predict(ws) + s * net.y_scaler_.inverse(net.predict_standardised(ws))
         assert np.array_equal(h.predict(ws), expected), name
-        flat = {**h.net_._get_state(), "model_": h.physics_.model_, "robot_": h.physics_.robot_,
-                "shrink_": h.shrink_}  # the layout of files saved before the hybrid was a composition
-        old = h.clone()
-        old._set_state(flat)
-        assert np.array_equal(old.predict(ws), h.predict(ws)), name
 
 
 def test_classical_save_load_round_trip(robot, tmp_path) -> None:

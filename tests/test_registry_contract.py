@@ -67,11 +67,16 @@ def data():
     return out, cura6()
 
 
-def tiny(name: str, robot) -> Predictor:
-    """``name`` with the small budget its options accept, and ``robot`` where the class needs one."""
+def tiny_options(name: str) -> dict:
+    """The small budget ``name``'s options accept (a part its registry entry switches off, ``None``, stays off)."""
     valid = set(option_names(name))
     budget = {**TINY, **BARE} if bare(name) else TINY
-    kw = {k: v for k, v in budget.items() if k in valid}
+    return {k: v for k, v in budget.items() if k in valid and REGISTRY[name][1].get(k, 0) is not None}
+
+
+def tiny(name: str, robot) -> Predictor:
+    """``name`` with the small budget its options accept, and ``robot`` where the class needs one."""
+    kw = tiny_options(name)
     if REGISTRY[name][0].needs_robot:
         kw["robot"] = robot
     return make(name, **kw)
@@ -119,11 +124,19 @@ def test_init_only_stores_its_arguments(data, name: str) -> None:
     assert set(vars(p)) - {"name"} == set(names), "__init__ sets exactly its parameters, nothing else"
     defaults = {k: v.default for k, v in __import__("inspect").signature(cls.__init__).parameters.items()
                 if k != "self"}
-    given = {**REGISTRY[name][1]}
-    for k in names:  # every argument stored as given (the same object): defaults, registry values
-        if k in given and k != "training":
+    given, applied = {**REGISTRY[name][1]}, tiny_options(name)
+    for k in names:  # every argument stored as given (the same object): the test's, registry values, defaults
+        if k in ("robot", "training"):
+            continue
+        if k == "residual_options" and getattr(cls, "routes_options", False):  # routed: the learner's options
+            own = set(names) | set(Training.field_names())
+            want = {**(given.get(k) or {}), **{a: v for a, v in applied.items() if a not in own}}
+            assert params[k] == (want or None), k
+        elif k in applied:
+            assert params[k] == applied[k], k
+        elif k in given:
             assert params[k] is given[k] or params[k] == given[k], k
-        elif k not in given and k not in TINY and k not in ("robot", "training"):
+        else:
             assert params[k] is defaults[k], f"{k}: stored {params[k]!r}, default {defaults[k]!r}"
     c = p.clone()  # refuses a constructor that alters a parameter
     assert type(c) is cls and c.name == name and not c.is_fitted
@@ -156,7 +169,8 @@ def test_clone_refuses_a_constructor_that_alters_a_parameter() -> None:
 def test_tags_agree_with_the_parameters(name: str) -> None:
     cls, _, tasks, _ = REGISTRY[name]
     params = set(cls._param_names())
-    assert cls.is_network == ("training" in params)
+    assert cls.is_network <= ("training" in params)  # a composition passes ``training`` to a network part only
+    assert cls.is_network or "training" not in params or getattr(cls, "routes_options", False)
     assert cls.needs_robot == ({"robot", "max_samples"} <= params)
     assert set(tasks) <= set(cls.tasks)
     assert set(cls.tags()) == {"tasks", "is_network", "needs_robot", "family"}

@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from learners.base import load
-from learners.physics import fit_shrinkage
 from learners.registry import make
+from learners.residual import fit_shrinkage
 from tests.test_learners_classical import trajectory, windows_of
 
 torch.set_num_threads(1)

@@ -30,6 +30,7 @@ from identification.urdf import from_urdf
 from learners import io as predictor_io
 from learners.base import load
 from learners.registry import REGISTRY, TASKS_OF, make, option_names
+from tests.conftest import require
 
 torch.set_num_threads(1)
 W = 6
@@ -169,7 +170,7 @@ class Exploit:
 def test_pickle_that_would_run_code_is_refused(tmp_path) -> None:
     marker = tmp_path / "code_ran"
     for i, obj in enumerate([Exploit(marker), {"meta": Exploit(marker), "tensors": {}},
-                             {"format": predictor_io.FORMAT, "version": 1, "class": "learners.tcn.TCNPredictor",
+                             {"format": predictor_io.FORMAT, "version": 1, "class": "learners.tcn.CNNTCNPredictor",
                               "params": {}, "name": None, "state": {"module_": Exploit(marker)}}]):
         path = tmp_path / f"evil{i}.pt"
         torch.save(obj, path)
@@ -227,8 +228,7 @@ def test_saving_an_unsupported_object_is_refused(robot, tmp_path) -> None:
 @pytest.fixture
 def kernel_cache(monkeypatch, tmp_path):
     """The kernel cache in ``tmp_path`` and a counter of compilations."""
-    if _fast._compiler() is None:
-        pytest.skip("no C compiler: the compiled kernel is not built here")
+    require(_fast._compiler() is not None, "no C compiler (cc, gcc or $CC): the compiled kernel is not built here")
     monkeypatch.setenv("TORQUEBENCH_CACHE", str(tmp_path))
     monkeypatch.delenv("TORQUEBENCH_NO_C", raising=False)
     compiled: list[Path] = []

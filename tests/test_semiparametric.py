@@ -1,4 +1,5 @@
-"""Kernel residual learners (learners.kernel) and the semi-parametric predictors (learners.semiparametric)."""
+"""The kernel learners (learners.kernel) and the compositions built on them (gp_residual, rff_residual, gp:
+learners.residual)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,8 @@ import pytest
 import torch
 
 from learners.base import load
-from learners.kernel import RandomFeatures, SparseGP
+from learners.kernel import RandomFeatures, SparseGP, features
 from learners.registry import make
-from learners.semiparametric import features
 from tests.test_learners_classical import trajectory, windows_of
 
 torch.set_num_threads(1)
@@ -136,6 +136,8 @@ def test_forecast_mean_and_features(robot, task: str) -> None:
     assert np.array_equal(bare.mean_prediction(test), test.tau_last)  # without physics: persistence
     phys = make("rff_residual", robot=robot, method="ols", friction="none", n_features=100, features="physics")
     assert phys.fit(train).predict(test).shape == test.y.shape
-    assert phys._features(test).shape == (len(test), 11 * n)  # + cls and |cls| tanh(qd / 0.02)
-    with pytest.raises(ValueError, match="needs mean='physics'"):
+    view = phys._learner_view(test)  # what the kernel learner reads: the windows + the mean's torque at the last row
+    assert np.array_equal(view.prior, phys.physics_.cls_rows(test)[0])
+    assert phys.residual_._x(view).shape == (len(test), 11 * n)  # + cls and |cls| tanh(qd / 0.02)
+    with pytest.raises(ValueError, match="mean='physics'"):
         make("rff_residual", mean="none", features="physics").fit(train)

@@ -15,10 +15,21 @@ from numpy.lib.stride_tricks import sliding_window_view
 from learners.lstm import LSTMPredictor
 from learners.scaling import Standardizer
 from learners.sequence import contiguous_runs, make_slices, receptive_field, sequence_output
-from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor
+from learners.tcn import JOINTWISE_OPTIONS, CNNTCNPredictor, JointwiseCNNTCNPredictor
 from learners.trainer import to_channels_first
 from learners.training import Training
 from learners.windows import WindowSet
+
+
+def _opt(**kw) -> JointwiseCNNTCNPredictor:
+    """The optimised-input CNN-TCN with the paper's sizes (registry ``cnn_tcn_opt``), ``kw`` over them."""
+    return JointwiseCNNTCNPredictor(**{**JOINTWISE_OPTIONS, **kw})
+
+
+def _tcn(**kw) -> CNNTCNPredictor:
+    """The plain TCN (registry ``tcn``: no front convolution)."""
+    return CNNTCNPredictor(conv_channels=None, **kw)
+
 
 N = 3  # joints
 W = 16
@@ -60,12 +71,12 @@ def _fitted_module(pred, ws):
     return pred
 
 
-@pytest.mark.parametrize("make", [lambda: JointwiseCNNTCNPredictor(),
-                                  lambda: TCNPredictor(kernel_size=3, dilations=(1, 2), channels=16),
+@pytest.mark.parametrize("make", [lambda: _opt(),
+                                  lambda: _tcn(kernel_size=3, dilations=(1, 2), channels=16),
                                   # sin q, cos q inputs (per step: causal), without and with the skip path
-                                  lambda: JointwiseCNNTCNPredictor(inputs="trig", linear_skip=False),
-                                  lambda: TCNPredictor(kernel_size=2, dilations=(1, 2), channels=8, inputs="trig",
-                                                       linear_skip=True)])
+                                  lambda: _opt(inputs="trig", linear_skip=False),
+                                  lambda: _tcn(kernel_size=2, dilations=(1, 2), channels=8, inputs="trig",
+                                       linear_skip=True)])
 def test_sequence_predictions_equal_windowed(make):
     ws = clip_windows()
     pred = _fitted_module(make(), ws)
@@ -84,7 +95,7 @@ def test_sequence_predictions_equal_windowed(make):
 
 def test_sequence_loss_and_gradient_equal_windowed():
     ws = clip_windows()
-    pred = _fitted_module(JointwiseCNNTCNPredictor(dropout=0.0), ws)
+    pred = _fitted_module(_opt(dropout=0.0), ws)
     module = pred.module_.train()
     z = pred.y_scaler_.transform(ws.y - pred._offset(ws)).astype(np.float32)
     sl = make_slices(ws, pred.x_scaler_, z, targets=64)
@@ -113,14 +124,14 @@ def test_sequence_mode_refused_beyond_the_window():
 
 def test_auto_mode_takes_sequence_only_where_it_is_the_same_model():
     ws = clip_windows()
-    opt = JointwiseCNNTCNPredictor(seed=0, training=Training(max_epochs=8, progress=False, n_threads=1, lr=3e-3))
+    opt = _opt(seed=0, training=Training(max_epochs=8, progress=False, n_threads=1, lr=3e-3))
     opt.fit(ws, clip_windows(seed=1))
     assert opt.training_["train_mode"] == "sequence"
     assert opt.training_["best_val_loss"] < opt.training_["initial_val_loss"]  # it learns
     assert opt.training_["history"][-1]["samples_seen"] == len(opt.training_["history"]) * len(ws)
     one = Training(max_epochs=1, progress=False)
     assert CNNTCNPredictor(training=one).fit(ws).training_["train_mode"] == "window"
-    sub = JointwiseCNNTCNPredictor(training=one.replace(max_train_windows=100)).fit(ws)
+    sub = _opt(training=one.replace(max_train_windows=100)).fit(ws)
     assert sub.training_["train_mode"] == "window"  # a random subset: slices would compute unused steps
     # the fitted sequence-mode model predicts through the ordinary windowed path
     assert np.all(np.isfinite(opt.predict(ws)))

@@ -28,10 +28,10 @@ import numpy as np
 import torch
 
 from learners.export import export_numpy, export_torchscript
-from learners.lstm import CNNLSTMPredictor, LSTMPredictor, McLSTMPredictor
+from learners.lstm import LSTMPredictor
 from learners.registry import make
 from learners.sequence import SLICE_TARGETS
-from learners.tcn import CNNTCNPredictor, JointwiseCNNTCNPredictor, TCNPredictor, parameter_report
+from learners.tcn import CNNTCNPredictor, parameter_report
 from learners.trainer import available_cpus, configure_threads
 from learners.training import Training
 from learners.windows import WindowSet
@@ -142,7 +142,7 @@ def sequence_mode(steps: int = 12, warmup: int = 3) -> dict[str, float]:
         return pred._build_module(f, n)
 
     cnn_tcn = build(CNNTCNPredictor())
-    rf = {"cnn_tcn_opt": build(JointwiseCNNTCNPredictor()), "cnn_tcn_rf": build(make("cnn_tcn_rf"))}
+    rf = {"cnn_tcn_opt": build(make("cnn_tcn_opt")), "cnn_tcn_rf": build(make("cnn_tcn_rf"))}
     lstm = build(LSTMPredictor())
     cases: dict[str, Callable[[], int]] = {
         "cnn_tcn window (pruned, fit path)": _window_step(cnn_tcn, x, y),
@@ -152,7 +152,7 @@ def sequence_mode(steps: int = 12, warmup: int = 3) -> dict[str, float]:
         assert module.receptive_field <= w, (name, module.receptive_field)
         cases[f"{name} window (pruned, fit path)"] = _window_step(module, x, y)
         cases[f"{name} sequence (R={module.receptive_field} <= W: same model)"] = _sequence_step(
-            build(JointwiseCNNTCNPredictor()) if name == "cnn_tcn_opt" else build(make(name)), seq, yseq, w - 1)
+            build(make("cnn_tcn_opt")) if name == "cnn_tcn_opt" else build(make(name)), seq, yseq, w - 1)
     cases["lstm window (fit path)"] = _window_step(lstm, x, y)
     cases["lstm one pass over 143-step slices (longer-context variant)"] = _sequence_step(build(LSTMPredictor()), seq,
                                                                                     yseq, w - 1)
@@ -228,44 +228,10 @@ def _windows(n: int, w: int = 16, joints: int = 6, seed: int = 0) -> WindowSet:
     return WindowSet(x=x, y=y, k_next=rng.normal(size=(n, 3 * joints)), task="forecast", tau_last=tau.copy())
 
 
-def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> dict[str, float]:
-    """Print and return the learners' speed figures. ``steps``: timed training batches per model;
-    ``threads``: training threads (None: all available CPUs, as ``fit``)."""
-    warmup, repeat, rounds = (1, 30, 3) if quick else (3, 300, 7)
-    if quick:
-        steps = 1
-    threads = configure_threads(threads)
-    print(f"learners bench: torch {torch.__version__}, {threads} thread(s) for training, batch 512, "
-          f"window 16 x 24 features (synthetic data)")
-    print(parameter_report())
-    res: dict[str, float] = {}
-    rng = np.random.default_rng(0)
-    x = rng.normal(size=(8192, 16, 24)).astype(np.float32)
-    y = torch.from_numpy(rng.normal(size=(8192, 6)).astype(np.float32))
-    nets = {"cnn_tcn": CNNTCNPredictor(), "tcn": TCNPredictor(), "cnn_tcn_opt": JointwiseCNNTCNPredictor(),
-            "lstm": LSTMPredictor(), "mc_lstm": McLSTMPredictor(), "cnn_lstm": CNNLSTMPredictor()}
-    print("training throughput [windows/s]:")
-    for name, pred in nets.items():
-        torch.manual_seed(0)
-        module = pred._build_module(24, 6)
-        fast, plain = _train_throughput(module, x, y, steps=steps, warmup=warmup)
-        res[f"train_{name}"] = fast
-        if plain is not None:
-            res[f"train_{name}_plain"] = plain
-            print(f"  {name:12s} plain eager {plain:8.0f}   pruned (used by fit) {fast:8.0f}   x{fast / plain:.2f}")
-        else:
-            print(f"  {name:12s} {fast:8.0f}")
-
-    # --- sequence mode, on 1 thread (as the benchmark's units) and on all CPUs ------------------------------------
-    for t in sorted({1, threads}):
-        configure_threads(t)
-        res.update({f"{k}_{t}t": v for k, v in sequence_mode(steps=max(2, steps), warmup=warmup).items()})
-    configure_threads(threads)
-
-    # --- quiet vs one competing process -------------------------------------------------------------------------
-    res.update(busy_machine(x, y, steps=max(2, steps // 2), warmup=warmup))
-
-    # --- single-window latency on one core ----------------------------------------------------------------------
+def single_window_latency(repeat: int, rounds: int) -> dict[str, float]:
+    """Single-window CNN-TCN inference latency on one thread (eager plain and pruned, TorchScript, NumPy), median
+    and best of ``rounds`` rounds of ``repeat`` calls, and each path's deviation from the plain forward; printed and
+    returned (leaves torch on one thread)."""
     torch.set_num_threads(1)
     ws = _windows(1024)
     pred = CNNTCNPredictor(training=Training(max_epochs=1, progress=False, n_threads=1)).fit(ws)
@@ -307,9 +273,49 @@ def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> di
         print(f"  {k:28s} {med:8.1f} / {best:8.1f}{d}")
     keys = {"eager plain (full sequence)": "eager_plain", "eager pruned": "eager_pruned",
             "TorchScript": "torchscript", "NumPy": "numpy"}
-    res.update({f"latency_us_{keys[k]}": v[0] for k, v in lat.items()})
+    res = {f"latency_us_{keys[k]}": v[0] for k, v in lat.items()}
     res.update({f"latency_us_{keys[k]}_best": v[1] for k, v in lat.items()})
     res.update({f"max_dev_{keys[k]}": v for k, v in dev.items()})
+    return res
+
+
+def main(steps: int = 12, quick: bool = False, threads: int | None = None) -> dict[str, float]:
+    """Print and return the learners' speed figures. ``steps``: timed training batches per model;
+    ``threads``: training threads (None: all available CPUs, as ``fit``)."""
+    warmup, repeat, rounds = (1, 30, 3) if quick else (3, 300, 7)
+    if quick:
+        steps = 1
+    threads = configure_threads(threads)
+    print(f"learners bench: torch {torch.__version__}, {threads} thread(s) for training, batch 512, "
+          f"window 16 x 24 features (synthetic data)")
+    print(parameter_report())
+    res: dict[str, float] = {}
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(8192, 16, 24)).astype(np.float32)
+    y = torch.from_numpy(rng.normal(size=(8192, 6)).astype(np.float32))
+    nets = {name: make(name) for name in ("cnn_tcn", "tcn", "cnn_tcn_opt", "lstm", "mc_lstm", "cnn_lstm")}
+    print("training throughput [windows/s]:")
+    for name, pred in nets.items():
+        torch.manual_seed(0)
+        module = pred._build_module(24, 6)
+        fast, plain = _train_throughput(module, x, y, steps=steps, warmup=warmup)
+        res[f"train_{name}"] = fast
+        if plain is not None:
+            res[f"train_{name}_plain"] = plain
+            print(f"  {name:12s} plain eager {plain:8.0f}   pruned (used by fit) {fast:8.0f}   x{fast / plain:.2f}")
+        else:
+            print(f"  {name:12s} {fast:8.0f}")
+
+    # --- sequence mode, on 1 thread (as the benchmark's units) and on all CPUs ------------------------------------
+    for t in sorted({1, threads}):
+        configure_threads(t)
+        res.update({f"{k}_{t}t": v for k, v in sequence_mode(steps=max(2, steps), warmup=warmup).items()})
+    configure_threads(threads)
+
+    # --- quiet vs one competing process -------------------------------------------------------------------------
+    res.update(busy_machine(x, y, steps=max(2, steps // 2), warmup=warmup))
+
+    res.update(single_window_latency(repeat, rounds))  # on one core
     torch.set_num_threads(threads)
     print(f"(CPUs available: {available_cpus()})")
     return res
