@@ -1,5 +1,8 @@
-"""Shared test fixtures: models built in code, the shared UR10e data (skipped when absent, required under CI), BLAS
-pinned to one thread in the test process."""
+"""Shared test fixtures: models built in code, the shared UR10e data (skipped when absent, required under CI), one
+finished tiny run, BLAS pinned to one thread in the test process.
+
+What a test needs and may lack goes through :func:`require`: a skip on a developer's machine, a failure under
+``CI=true``, where everything declared is installed. Only what is genuinely optional (a CUDA GPU) is a plain skip."""
 
 from __future__ import annotations
 
@@ -15,14 +18,28 @@ REPO = Path(__file__).resolve().parents[1]
 UR10E_DIR = default_root()  # the one definition of where the UR10e data lives ($TORQUEBENCH_UR10E or ../shared)
 
 
+def under_ci() -> bool:
+    """``CI=true``: every declared dependency and tool is installed (``make setup`` installs the ``test`` and ``ray``
+    extras; ``.ci/run`` installs chromium and poppler-utils), so nothing a test needs may be missing."""
+    return os.environ.get("CI", "").lower() == "true"
+
+
+def require(present: object, reason: str) -> None:
+    """Nothing when ``present`` is true; else skip the test with ``reason`` (what is missing and how to get it), or,
+    under ``CI=true``, fail it: there the skip would hide a path that CI is there to check. For a declared
+    dependency (the ``test`` and ``ray`` extras), a tool CI installs, the shared data and the C compiler; what is
+    genuinely optional (a CUDA GPU) stays a plain ``pytest.skip``."""
+    if present:
+        return
+    if under_ci():
+        pytest.fail(f"CI=true but {reason}")
+    pytest.skip(reason)
+
+
 def require_shared(path: Path) -> Path:
     """Return ``path`` if it exists; skip with a reason if not; fail under ``CI=true`` (CI always has it)."""
-    if path.exists():
-        return path
-    msg = f"shared data not found at {path} (it lives outside the repository; see README 'Real data')"
-    if os.environ.get("CI", "").lower() == "true":
-        pytest.fail(f"CI=true but {msg}")
-    pytest.skip(msg)
+    require(path.exists(), f"shared data not found at {path} (it lives outside the repository; see README 'Real data')")
+    return path
 
 
 @pytest.fixture(scope="session")
@@ -33,6 +50,32 @@ def ur10e_urdf() -> Path:
 @pytest.fixture(scope="session")
 def ur10e_dir() -> Path:
     return require_shared(UR10E_DIR)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory) -> Path:
+    """The output folder of one finished run of the tiny configuration (:data:`tests.test_run_integrity.TINY`: one
+    split, the forecast task, persistence, ARX and a 2-epoch CNN-TCN, one seed, serial; ~10 s), shared by every test
+    that reads a finished run. Never written to: a test that changes a run works on a copy (:func:`copy_run`)."""
+    from benchmark.experiment import Runner
+    from tests.test_run_integrity import tiny_cfg
+
+    out = tmp_path_factory.mktemp("tiny_run")
+    Runner(tiny_cfg(), out).run()
+    return out
+
+
+def copy_run(run: Path, dest: Path, only: tuple[str, ...] = ()) -> Path:
+    """A copy of the run folder ``run`` at ``dest`` (only the entries named in ``only`` when given, e.g.
+    ``("units",)``: the finished units and nothing the stages after them wrote); the run's lock file is not copied."""
+    import shutil
+
+    dest.mkdir(parents=True)
+    for p in run.iterdir():
+        if p.name.startswith(".run.") or (only and p.name not in only):
+            continue
+        (shutil.copytree if p.is_dir() else shutil.copy2)(p, dest / p.name)
+    return dest
 
 
 @pytest.fixture(autouse=True)

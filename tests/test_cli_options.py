@@ -14,6 +14,7 @@ from benchmark import cli_checks, config
 from benchmark.executors import available_cpus, ray_available
 from benchmark.experiment import cli_main
 from benchmark.identify_cli import cli_main as identify_main
+from tests.conftest import require
 from tests.test_run_integrity import TINY
 
 SETS = sum((["--set", s] for s in TINY), [])
@@ -45,8 +46,7 @@ def test_cuda_without_a_gpu_is_refused(tmp_path, capsys) -> None:
 
 
 def test_unreachable_ray_address_is_refused(tmp_path, capsys) -> None:
-    if not ray_available():
-        pytest.skip("ray is not installed")
+    require(ray_available(), "ray is not installed (the [ray] extra: pip install -e '.[ray]')")
     port = _closed_port()
     err = _refused(["--executor", "ray", "--ray-address", f"127.0.0.1:{port}"], tmp_path / "o", capsys,
                    f"--ray-address 127.0.0.1:{port}")
@@ -54,8 +54,7 @@ def test_unreachable_ray_address_is_refused(tmp_path, capsys) -> None:
 
 
 def test_ray_address_check_has_a_timeout() -> None:
-    if not ray_available():
-        pytest.skip("ray is not installed")
+    require(ray_available(), "ray is not installed (the [ray] extra: pip install -e '.[ray]')")
     # a TEST-NET-1 address (RFC 5737): never routed, so the connect either times out or fails at once
     with pytest.raises(config.ConfigError, match="not reachable within 0.2 s"):
         cli_checks.check_ray("192.0.2.1:6379", timeout_s=0.2)
@@ -64,8 +63,7 @@ def test_ray_address_check_has_a_timeout() -> None:
 
 
 def test_ray_auto_needs_a_running_cluster(monkeypatch, tmp_path) -> None:
-    if not ray_available():
-        pytest.skip("ray is not installed")
+    require(ray_available(), "ray is not installed (the [ray] extra: pip install -e '.[ray]')")
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     monkeypatch.setattr(cli_checks.tempfile, "gettempdir", lambda: str(tmp_path))
     with pytest.raises(config.ConfigError, match="no running Ray cluster"):

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from identification import _fast
+from tests.conftest import require
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -24,7 +25,10 @@ def test_kernel_source_is_the_packaged_c_file() -> None:
 
 def test_kernel_source_is_package_data() -> None:
     """A wheel carries ``_fast.c``: ``pyproject.toml`` names it in the identification package's data."""
-    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+    try:
+        import tomllib  # Python >= 3.11
+    except ModuleNotFoundError:  # Python 3.10: tomli, which pytest itself requires there
+        import tomli as tomllib
     cfg = tomllib.loads((REPO / "pyproject.toml").read_text())
     globs = cfg["tool"]["setuptools"]["package-data"]["identification"]
     assert any(fnmatch.fnmatch(_fast.SOURCE_NAME, g) for g in globs), globs
@@ -50,8 +54,7 @@ def test_missing_source_falls_back_to_numpy_with_a_warning(monkeypatch) -> None:
     monkeypatch.setattr(_fast, "_lib", None)
     monkeypatch.setattr(_fast, "_tried", False)
     monkeypatch.setattr(_fast, "_error", None)
-    if _fast._compiler() is None:
-        pytest.skip("no C compiler: the build stops before reading the source")
+    require(_fast._compiler() is not None, "no C compiler (cc, gcc or $CC): the build stops before reading the source")
     with warnings.catch_warnings(record=True) as got:
         warnings.simplefilter("always")
         assert _fast.kernel() is None

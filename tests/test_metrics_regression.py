@@ -72,8 +72,10 @@ def test_report_and_tables_written_and_labelled_simulated(quick_run):
         assert (out / tab["csv"]).with_suffix(".tex").exists()
 
 
-def test_resume_reuses_finished_units(quick_run):
-    """A second run over the same folder computes nothing new: every unit comes from its checked record."""
+def test_resume_reuses_finished_units(quick_run, logs):
+    """A second run over the same folder computes no unit: its unit step (``Runner.run_units``, what ``run`` calls)
+    reads every unit, the size sweep's among them, back from its checked record, which names the outputs the first
+    run stored. (The stages after the units are not rerun here; tests/test_run_integrity.py resumes a whole run.)"""
     from benchmark import config
     from benchmark.experiment import Runner, enumerate_units
 
@@ -83,16 +85,29 @@ def test_resume_reuses_finished_units(quick_run):
     runner._load_dataset()
     units = enumerate_units(cfg, runner.dataset, runner.splits[runner.dataset.base_variant(cfg)])
     assert any(u.train_clips for u in units)  # the size sweep's units are among them
-    paths = [runner.unit_path(u) for u in units]
-    assert all(p.exists() for p in paths)
     assert len(units) == len(records)
+    again = runner.run_units(units)
+    assert runner.n_cached == len(units) and runner.n_failed == 0
+    assert f"{len(units)} units: {len(units)} from the cache, 0 to compute" in " ".join(logs)
+
+    def stored(recs):  # each unit's stored outputs (fitted model, predictions, targets: their SHA-256)
+        return sorted((regression.row_key(r), r["seed"], sorted(r.get("artifacts", {}).items())) for r in recs)
+
+    assert stored(again) == stored(records)
 
 
 def test_learned_rows_learn_something(quick_run):
-    """Quick-profile networks are trained enough to mean something (twin): every forecast network <= 2x
-    persistence; every inverse-dynamics network at least matches the linear (ARX) baseline it starts from, and the
-    hybrid (physics + network) <= 3x the LMI model. (Plain inverse-dynamics networks do not reach 3x the LMI model
-    on the quick profile's five short clips: their validation loss rises from the first epochs, see README.)"""
+    """Quick-profile networks are trained enough to mean something (twin, main units, mean over seeds of the sum of
+    the joints' MAE), each against a reference row of the same split and task:
+
+    * every forecast network (the hybrid among them) within 2x persistence (the references: 0.85-1.40x);
+    * every inverse-dynamics network within 1.2x the linear (ARX) baseline (the references: 0.88-1.15x: a network
+      does not always beat ARX on one seed pair, so this is no "at least matches");
+    * the inverse-dynamics hybrid (physics + network, shrunk towards the physics on validation) within 1.1x the LMI
+      model it starts from (the references: 0.94-1.00x).
+
+    (Plain inverse-dynamics networks are held to ARX, not to the LMI model: on the quick profile's five short clips
+    their validation loss rises from the first epochs, see README.)"""
     _, records = quick_run
     s = regression.summarise([r for r in records if r["group"] == "main"])
     nets = ("mc_lstm", "cnn_lstm", "tcn", "cnn_tcn", "cnn_tcn_opt", "hybrid")
@@ -106,7 +121,7 @@ def test_learned_rows_learn_something(quick_run):
             assert row["sum_mae"] <= 2.0 * floor, (key, row["sum_mae"], floor)
         elif pred == "hybrid":
             floor = s[key.replace(f"|{pred}|", "|rigid_body_lmi|")]["sum_mae"]
-            assert row["sum_mae"] <= 3.0 * floor, (key, row["sum_mae"], floor)
+            assert row["sum_mae"] <= 1.1 * floor, (key, row["sum_mae"], floor)
         else:
             floor = s[key.replace(f"|{pred}|", "|arx|")]["sum_mae"]
             assert row["sum_mae"] <= 1.2 * floor, (key, row["sum_mae"], floor)

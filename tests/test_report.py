@@ -30,6 +30,7 @@ from benchmark import tables as tables_mod  # noqa: E402
 from reports import build as build_mod  # noqa: E402
 from reports import headline as headline_mod  # noqa: E402
 from reports import paper_tables, typeset  # noqa: E402
+from tests.conftest import require  # noqa: E402
 
 N_JOINTS = 7
 SPLITS = ("low_speed_multi_load", "multi_speed_low_load", "multi_speed_high_load")
@@ -403,8 +404,8 @@ def test_pdfs_are_written_and_every_word_lies_inside_its_page(report):
     for doc in build_mod.DOCUMENTS:
         pdf = out / doc
         assert pdf.exists() and pdf.stat().st_size > 10_000
-    if shutil.which("pdftotext") is None:
-        pytest.skip("pdftotext (poppler-utils) not installed; the matplotlib extent check covers the layout")
+    require(shutil.which("pdftotext"), "pdftotext (poppler-utils, which .ci/run installs) not installed: the word "
+            "extents are not checked (the matplotlib extent check still covers the layout)")
     for doc in build_mod.DOCUMENTS:
         pages = _pdftotext_pages(out / doc)
         assert len(pages) == len(report["texts"][doc])
@@ -429,9 +430,10 @@ def test_headline_command_writes_the_headline_pages(report, tmp_path):
     pdf = tmp_path / "headline.pdf"
     assert build_mod.main([str(report["out"]), "--headline", str(pdf)]) == 0
     assert pdf.read_bytes()[:5] == b"%PDF-"
-    if shutil.which("pdfinfo"):
-        info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True, check=True).stdout
-        assert re.search(r"^Pages:\s+2$", info, re.M), info  # the figure, the table and the verdict
+    require(shutil.which("pdfinfo"), "pdfinfo (poppler-utils, which .ci/run installs) not installed: the page count "
+            "is not checked")
+    info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True, check=True).stdout
+    assert re.search(r"^Pages:\s+2$", info, re.M), info  # the figure, the table and the verdict
 
 
 def test_rebuild_command_needs_a_finished_run(tmp_path, capsys):

@@ -147,11 +147,13 @@ def _tables(out: Path) -> dict[str, str]:
 
 
 @pytest.mark.slow
-def test_kill_9_resume_and_corrupt_records_give_identical_tables(tmp_path, logs) -> None:
-    ref = tmp_path / "ref"
-    Runner(tiny_cfg(), ref).run()
-    expected = _tables(ref)
-    assert expected and all("SIMULATED" not in v or True for v in expected.values())
+def test_kill_9_resume_and_corrupt_records_give_identical_tables(tiny_run, tmp_path, logs) -> None:
+    """An uninterrupted run of :data:`TINY` (the session's ``tiny_run``) against one killed with -9 after its second
+    unit, then resumed with one of its records corrupted: the same tables, byte for byte."""
+    expected = _tables(tiny_run)
+    assert expected  # the tables compared below, each labelled with its data kind (a twin run: SIMULATED)
+    for name in expected:
+        assert "SIMULATED data" in (tiny_run / "tables" / name).with_suffix(".md").read_text(), name
     out = tmp_path / "killed"
     args = [sys.executable, "-m", "benchmark", "run", "--profile", "quick", "--out", str(out)]
     for s in TINY:

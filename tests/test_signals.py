@@ -19,6 +19,7 @@ import pytest
 from benchmark import cache as cache_mod
 from benchmark import config, executors
 from benchmark.experiment import Runner, enumerate_units
+from tests.conftest import require
 
 REPO = Path(__file__).resolve().parents[1]
 #: persistence units finish in a second; the network units would train for minutes
@@ -127,12 +128,20 @@ def test_sigterm_to_the_driver_leaves_no_orphan_workers(tmp_path) -> None:
     _check_kept(out, log)
 
 
+def test_sighup_to_the_whole_group_stops_the_run_as_ctrl_c_does(tmp_path) -> None:
+    """A closed terminal (or an ssh session that drops): SIGHUP to the run's whole process group, the driver and its
+    pool workers at once. The run ends 129 with the resume line, nothing left running, the finished units kept."""
+    proc, out, log = _start(tmp_path, "local")
+    os.killpg(proc.pid, signal.SIGHUP)
+    rc, took, left = _stopped(proc, log, 30)
+    assert rc == 128 + signal.SIGHUP and not left, (rc, left, log.read_text()[-2000:])
+    assert "interrupted (SIGHUP)" in log.read_text()
+    _check_kept(out, log, resume=True)
+
+
 @pytest.mark.slow
 def test_sigterm_under_ray_exits_143_without_a_stack_dump(tmp_path) -> None:
-    if not executors.ray_available():
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail("CI=true but ray is not installed (make setup installs the [ray] extra)")
-        pytest.skip("ray is not installed")
+    require(executors.ray_available(), "ray is not installed (the [ray] extra: pip install -e '.[ray]')")
     proc, out, log = _start(tmp_path, "ray")
     os.kill(proc.pid, signal.SIGTERM)
     rc, took, left = _stopped(proc, log, 60)

@@ -14,6 +14,7 @@ from identification.excitation import random_feasible_trajectory
 from identification.identify import identify
 from identification.robot import Payload
 from identification.urdf import from_urdf
+from tests.conftest import require
 
 INERTIAL = ('<inertial><origin xyz="{c}"/><mass value="{m}"/>'
             '<inertia ixx="{i}" iyy="{i}" izz="{i}" ixy="0" ixz="0" iyz="0"/></inertial>')
@@ -310,15 +311,17 @@ def test_zero_limits_mean_unspecified_with_a_note(tmp_path, rng):
 
 # --- the Panda of example-robot-data, as published ------------------------------------------------------------------
 def panda_urdf() -> Path:
-    """Path of example-robot-data's panda.urdf; skip (with the reason) when the package is not installed."""
+    """Path of example-robot-data's panda.urdf; skip (with the reason) when the package is not installed, fail under
+    ``CI=true`` (it is in the ``test`` extra)."""
     try:
         files = importlib.metadata.distribution("example-robot-data").files or []
     except importlib.metadata.PackageNotFoundError:
-        pytest.skip("example-robot-data is not installed (pip install example-robot-data, in the 'test' extra)")
-    for f in files:
-        if str(f).endswith("robots/panda_description/urdf/panda.urdf"):
-            return Path(f.locate())
-    pytest.skip("example-robot-data has no robots/panda_description/urdf/panda.urdf")
+        files = None
+    require(files is not None,
+            "example-robot-data is not installed (pip install example-robot-data, in the 'test' extra)")
+    found = [f for f in files if str(f).endswith("robots/panda_description/urdf/panda.urdf")]
+    require(found, "example-robot-data has no robots/panda_description/urdf/panda.urdf")
+    return Path(found[0].locate())
 
 
 def test_panda_with_gripper_loads_as_published(tmp_path, rng):
@@ -447,9 +450,6 @@ def test_missing_or_broken_meshes_are_skipped_and_visual_is_the_fallback(tmp_pat
         from_urdf(_one_link(tmp_path, '<collision><geometry><box size="0.1 0.2"/></geometry></collision>'))
 
 
-def test_ur10e_without_meshes_loads_its_primitive_box():
-    path = Path(__file__).resolve().parents[2] / "shared" / "data" / "ur10e" / "ur10e.urdf"
-    if not path.is_file():
-        pytest.skip(f"{path} absent")
-    boxes = from_urdf(path).body_boxes
+def test_ur10e_without_meshes_loads_its_primitive_box(ur10e_urdf):
+    boxes = from_urdf(ur10e_urdf).body_boxes
     assert boxes is not None and np.all(np.isnan(boxes[:5])) and np.all(np.isfinite(boxes[5]))
