@@ -76,7 +76,7 @@ def group_joint_columns(clip: Clip, n: int) -> Clip:
 def load_clip(path: str | Path, robot, repair: bool = False,
               meta=None, gains_from: str | None = None) -> Clip:
     """One clip in the generic schema for ``robot`` (:func:`benchmark.data.generic.load_table`), joint column
-    groups stacked (:func:`group_joint_columns`); with ``repair`` every dropped row is reported through ``log``.
+    groups stacked (:func:`group_joint_columns`); with ``repair`` every dropped row is logged (file, row, field).
 
     ``gains_from``: where drive gains would have come from (e.g. ``"--gains"``) when none were given; a file with
     current columns but no torque columns is then an error naming it (a silent gain of 1 Nm/A would be wrong).

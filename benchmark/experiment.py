@@ -165,15 +165,13 @@ class Runner:
         self.n_cached = 0  # units read from the cache (resumed) rather than computed in this run
         self.n_failed = 0
         self._ctx = None
+        self.splits: dict | None = None  # split name -> its Split, set by the dataset stage (_load_dataset)
+        self.data_ids: dict | None = None
 
     @property
     def robot(self):
         """The dataset's nominal model (the classical predictors' prior), built once."""
         return self.context().robot
-
-    @property
-    def trace_split(self) -> str:
-        return self.context().trace_split
 
     def context(self):
         """The :class:`~benchmark.stages.context.RunContext` the stages (and the units' workers) receive."""
@@ -181,7 +179,7 @@ class Runner:
         from benchmark.stages.context import RunContext
 
         ctx = self._ctx
-        splits, ids = getattr(self, "splits", None), getattr(self, "data_ids", None)
+        splits, ids = self.splits, self.data_ids
         if ctx is None or ctx.splits is not splits or ctx.data_ids is not ids:
             ctx = self._ctx = RunContext(
                 cfg=self.cfg, dataset=self.dataset, splits=splits, data_ids=ids, out=self.out,
@@ -291,7 +289,6 @@ class Runner:
         started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
         self.out.mkdir(parents=True, exist_ok=True)
         results = RunResults(dataset=self.dataset.describe())
-        self.check_inputs()
         ctx = self.context()
         results.dataset_summary = self.dataset.summary(self.cfg) or None
         design = None
@@ -357,7 +354,7 @@ class Runner:
         every dataset file (for a folder: every clip, the URDF, gains, splits and the identification clips) loaded
         and checked, so a bad file raises here (:class:`~benchmark.data.schema.BadInputError` or
         :class:`~benchmark.config.ConfigError`, exit status 2) and an earlier result stays as it was."""
-        if getattr(self, "splits", None) is None:
+        if self.splits is None:
             _ = self.robot
             self._stage("dataset", self._load_dataset)
 

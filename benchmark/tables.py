@@ -149,14 +149,6 @@ def _describe(rec: dict) -> str:
     return "/".join(str(rec.get(k, "?")) for k in ("split", "task", "predictor", "seed", "window"))
 
 
-def n_joints_of(records: Iterable[dict]) -> int | None:
-    """The number of joints, from the first scored record's per-joint MAE list (None if nothing was scored)."""
-    for r in records:
-        for m in (r.get("metrics") or {}).values():
-            return len(m["mae"])
-    return None
-
-
 # --- aggregation -----------------------------------------------------------------------------------------------------
 def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     arr = np.asarray([v for v in values if v is not None], dtype=float)

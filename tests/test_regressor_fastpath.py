@@ -19,6 +19,7 @@ from identification import _fast
 from identification import regressor as reg
 from identification.cura6 import cura6
 from identification.urdf import from_urdf
+from tests.conftest import require
 
 TOL = 1e-12  # relative to max |entry|
 
@@ -32,11 +33,9 @@ def assert_exact(actual: np.ndarray, expected: np.ndarray) -> None:
 @pytest.fixture(scope="module")
 def kernel():
     lib = _fast.kernel()
-    if lib is None:
-        msg = f"compiled regressor unavailable: {_fast.unavailable_reason()}"
-        if os.environ.get("CI", "").lower() == "true" and not os.environ.get("TORQUEBENCH_NO_C"):
-            pytest.fail(f"CI=true but {msg}")
-        pytest.skip(msg)
+    if lib is None and os.environ.get("TORQUEBENCH_NO_C"):  # the user switched the kernel off: a plain skip
+        pytest.skip("TORQUEBENCH_NO_C is set: the compiled regressor is off")
+    require(lib is not None, f"compiled regressor unavailable: {_fast.unavailable_reason()}")
     return lib
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import html.parser
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -18,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from reports import html as html_mod
+from tests.conftest import require
 from tests.test_report import make_results
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
@@ -84,10 +84,8 @@ def _browser() -> str | None:
 @pytest.fixture(scope="module")
 def browser() -> str:
     path = _browser()
-    if path is None:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail("headless Chromium is required under CI=true (.ci/run installs the Debian package chromium)")
-        pytest.skip("no Chromium on this machine (apt-get install chromium): the browser test is skipped")
+    require(path is not None, "no headless Chromium on this machine (apt-get install chromium; .ci/run installs "
+                              "the Debian package)")
     return path
 
 

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import time
 from collections.abc import Sequence
@@ -68,6 +69,8 @@ from benchmark.data.splits import SETS
 from benchmark.data.ur10e import UR10E_DRIVE_GAINS
 from identification.cura6 import CURA6_GEAR_RATIO, CURA6_MOTOR_CONSTANT, cura6
 from identification.robot import Payload, RobotModel
+
+logger = logging.getLogger(__name__)
 
 GENERATOR = "torquebench.cura6_twin"
 VERSION = "1.0"
@@ -397,7 +400,7 @@ def load_twin(config: TwinConfig | None = None, cache_dir: str | Path | None = N
             info.update(generated=False, seconds=time.perf_counter() - t0)
             return clips
         except Exception as exc:  # a damaged cache is regenerated, never used
-            print(f"twin cache {folder} unreadable ({exc}); regenerating")
+            logger.warning(f"twin cache {folder} unreadable ({exc}); regenerating")
     clips = make_twin(config, progress=progress)
     save_clips(clips, folder, {"generator": GENERATOR, "version": VERSION, "seed": config.seed,
                                "config": config.key(), "config_hash": config_hash(key), "simulated": True})

@@ -153,7 +153,7 @@ class UR10eDataset(Dataset):
         return splits, config_hash({"ur10e": cfg["ur10e"], "root": str(root.resolve()), "val_by": by})
 
     def _clip(self, cfg: dict, path: Path, step: int = 1, role: str = ""):
-        """One recording, repaired (every dropped row reported through ``log``), torque = gain x current, every
+        """One recording, repaired (every dropped row logged), torque = gain x current, every
         ``step``-th sample."""
         from benchmark.data.ur10e import load_ur10e_csv_report
 
