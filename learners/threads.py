@@ -83,33 +83,46 @@ def _prepare(n: int | None, pools: Pools, torch: bool, load: bool) -> tuple[int,
     return n, tm
 
 
+def _set_torch(tm: ModuleType, n: int) -> None:
+    """``torch.set_num_threads(n)``, even when ``torch.get_num_threads()`` already reads ``n``: torch reports its
+    OpenMP runtime's count, which threadpoolctl changes behind torch's back, while the MKL that torch links in (no
+    threadpoolctl pool) keeps the count of torch's last ``set_num_threads``. A process where torch was set to 2
+    inside a ``threadpool_limits(2)`` that then restored OpenMP to 1 reads 1 but multiplies with two MKL threads:
+    a GEMM with a long reduction and a small output (a layer's weight gradient, 6 x 512 @ 512 x 64) then splits
+    the sum and differs in its last bits (issue 26: a serial unit fitted in the test process after
+    ``tests/test_env_independence.py`` did not give the bytes of a fresh process). Only the setter makes every
+    one of torch's pools ``n``."""
+    tm.set_num_threads(n)
+
+
 @contextlib.contextmanager
 def pinned(n: int | None = None, *, pools: Pools = "all", torch: bool = True, load: bool = False) -> Iterator[int]:
     """Inside: the ``pools`` at ``n`` threads and (``torch``) torch's intra-op threads at ``n``; on exit both are
     what they were. Nests. Yields the thread count.
 
-    Torch's count is read before the pools are limited (limiting OpenMP changes what torch reports) and set only
-    when it differs from ``n``; on exit it is set back only when it changed."""
+    Torch's count is read before the pools are limited (limiting OpenMP changes what torch reports), set on entry
+    and set back on exit, always: see :func:`_set_torch`."""
     n, tm = _prepare(n, pools, torch, load)
     before = tm.get_num_threads() if tm is not None else n
     with contextlib.ExitStack() as stack:
         if pools != "none":
             stack.enter_context(_limit_pools(n, pools))
-        if tm is not None and before != n:
-            tm.set_num_threads(n)
+        if tm is not None:
+            _set_torch(tm, n)
         try:
             yield n
         finally:
-            if tm is not None and tm.get_num_threads() != before:
-                tm.set_num_threads(before)
+            if tm is not None:
+                _set_torch(tm, before)
 
 
 def pin(n: int | None = None, *, pools: Pools = "all", torch: bool = True, load: bool = False) -> int:
     """The ``pools`` and (``torch``) torch's intra-op threads at ``n`` for the rest of the process, not restored
-    (a worker process's start). Torch's count is set even when it already reads ``n``. Returns the thread count."""
+    (a worker process's start). Torch's count is set even when it already reads ``n`` (:func:`_set_torch`).
+    Returns the thread count."""
     n, tm = _prepare(n, pools, torch, load)
     if pools != "none":
         _limit_pools(n, pools)  # threadpoolctl sets the limits when the object is built; not entering it keeps them
     if tm is not None:
-        tm.set_num_threads(n)
+        _set_torch(tm, n)
     return n

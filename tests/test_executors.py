@@ -14,21 +14,13 @@ from tests.test_env_independence import fingerprint
 from tests.test_run_integrity import tiny_cfg
 
 
-def _serial(out) -> None:
-    Runner(tiny_cfg(), out, executor="serial").run()
-
-
 @pytest.fixture(scope="module")
 def serial_run(tmp_path_factory):
-    """The serial run in a fresh process, as a user's command runs it: the test process has imported (and set) what
-    a hundred other tests needed, which is no environment a run is promised to be independent of."""
-    import multiprocessing as mp
-
+    """The serial run in this process, after whatever other tests set here: a unit's fit sets every thread count
+    itself (issue 26: torch's MKL kept two threads that ``torch.get_num_threads()`` did not show, and this baseline
+    had to run in a fresh process; :func:`learners.threads._set_torch`)."""
     out = tmp_path_factory.mktemp("serial")
-    proc = mp.get_context("spawn").Process(target=_serial, args=(out,))
-    proc.start()
-    proc.join(600)
-    assert proc.exitcode == 0, f"serial run exited {proc.exitcode}"
+    Runner(tiny_cfg(), out, executor="serial").run()
     return fingerprint(out)
 
 

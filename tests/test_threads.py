@@ -108,6 +108,30 @@ def test_pools_none_pins_torch_only(loaded) -> None:
     assert torch.get_num_threads() == before
 
 
+def test_pinned_sets_torch_even_when_it_already_reads_n(loaded) -> None:
+    """Issue 26: torch set to 2 inside a ``threadpool_limits(2)`` that then gave OpenMP back its 1 reads 1, but the
+    MKL linked into torch (no threadpoolctl pool) still multiplies with two threads; a GEMM with a long reduction
+    and a small output (a layer's weight gradient) then differs in its last bits. :func:`threads.pinned` sets
+    torch's count even when it reads ``n``, so the product inside is the one of a clean process."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    g = torch.Generator().manual_seed(0)
+    a, b = torch.randn(6, 8192, generator=g), torch.randn(8192, 64, generator=g)
+    before = torch.get_num_threads()
+    try:
+        with threads.pinned(1):
+            clean = (a @ b).numpy().tobytes()
+        torch.set_num_threads(1)
+        with threadpool_limits(limits=2):
+            torch.set_num_threads(2)  # what pinned's restore did inside such a limit, before the fix
+        assert torch.get_num_threads() == 1  # OpenMP's count, given back by threadpoolctl
+        with threads.pinned(1):
+            assert (a @ b).numpy().tobytes() == clean
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_none_means_the_available_cpus_and_a_bad_pools_value_is_refused() -> None:
     assert threads.resolve(None) == threads.resolve(0) == threads.available_cpus() >= 1
     assert threads.resolve(3) == 3
