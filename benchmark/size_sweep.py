@@ -225,21 +225,31 @@ def crossovers(curve: pd.DataFrame) -> list[dict]:
         fam = rows["family"].iloc[0]
         if fam not in LEARNED:
             continue
-        hit, largest = None, rows["train_samples"].max()
+        hit, largest, few_seeds = None, rows["train_samples"].max(), None
         for _, r in rows.sort_values("train_clips").iterrows():
             c = ref[(ref["split"] == split) & (ref["task"] == task) & (ref["train_clips"] == r["train_clips"])]
             if c.empty or r["status"] != "ok" or not math.isfinite(r["sum_mae"]):
                 continue
             c = c.iloc[0]
+            beats = r["sum_mae"] + r["spread"] < c["sum_mae"] - c["spread"] and \
+                r["sum_mae"] < (1.0 - MIN_REL_MARGIN) * c["sum_mae"]
             if min(r["n_seeds"], c["n_seeds"]) < MIN_SEEDS:
+                if beats and few_seeds is None:  # the rule holds on this spread, but it is not a claim
+                    few_seeds = (r, c)
                 continue
-            if r["sum_mae"] + r["spread"] < c["sum_mae"] - c["spread"] and \
-                    r["sum_mae"] < (1.0 - MIN_REL_MARGIN) * c["sum_mae"]:
+            if beats:
                 hit = (r, c)
                 break
         if hit is None:
             text = (f"{name}: does not beat the best classical model beyond the spread up to "
                     f"{largest:,.0f} training samples")
+            if few_seeds is not None:
+                r, c = few_seeds
+                n, k = int(r["train_clips"]), int(min(r["n_seeds"], c["n_seeds"]))
+                text = (f"{name}: no crossover claimed up to {largest:,.0f} training samples: {k} seed per size, "
+                        f"a claim needs {MIN_SEEDS}; on that seed's spread it beats {c['predictor']} from {n} "
+                        f"training clip{'s' if n != 1 else ''} ({r['sum_mae']:.2f} ± {r['spread']:.2f} against "
+                        f"{c['sum_mae']:.2f} ± {c['spread']:.2f} Nm)")
             out.append({"split": split, "task": task, "predictor": name, "family": fam, "train_clips": None,
                         "train_samples": None, "up_to_samples": float(largest), "text": text})
             continue

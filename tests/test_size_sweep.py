@@ -126,6 +126,9 @@ def test_crossover_needs_a_margin_beyond_both_spreads_of_at_least_1_percent_and_
     assert got["flagged"]["train_clips"] is None  # not converged: never ranked
     assert "cls" not in got  # the reference family has no crossover
     assert "up to 200 training samples" in got["one_seed"]["text"]
+    assert "1 seed per size, a claim needs 2" in got["one_seed"]["text"]  # said why, with where it would cross
+    assert "beats cls from 1 training clip (1.00" in got["one_seed"]["text"]
+    assert "does not beat the best classical model" in got["thin"]["text"]  # two seeds and no margin: no hint
 
 
 def test_a_run_with_the_sweep_scores_every_size_on_the_same_test_samples(tmp_path, monkeypatch):
