@@ -93,13 +93,29 @@ def to_channels_first(x: np.ndarray, scaler: Standardizer, idx: np.ndarray | Non
     return out
 
 
+#: rows per forward pass where a network is only evaluated (validation loss, prediction) on the CPU: a batch whose
+#: activations stay in the CPU caches. Per row the same arithmetic as one pass over 8192 rows (the same output bits,
+#: checked on the paper profile's units); measured 1.2-2x faster per pass (issue 26, item 8)
+EVAL_BATCH = 1024
+
+
+def forward_rows(module: nn.Module, x: torch.Tensor, batch: int = EVAL_BATCH) -> torch.Tensor:
+    """``module(x)`` computed ``batch`` rows at a time on the CPU (one pass elsewhere: a GPU wants large batches);
+    call under ``torch.inference_mode()`` or ``no_grad``."""
+    if x.device.type != "cpu" or x.shape[0] <= batch:
+        return module(x)
+    return torch.cat([module(x[s:s + batch]) for s in range(0, x.shape[0], batch)])
+
+
 def _evaluate(module: nn.Module, x: torch.Tensor, y: torch.Tensor, device: torch.device | str = "cpu",
               chunk: int = 8192) -> float:
+    """Mean squared error of ``module`` on ``(x, y)``: summed over chunks of ``chunk`` rows (the summation order
+    every learning curve was recorded with), each chunk's outputs computed :data:`EVAL_BATCH` rows at a time."""
     module.eval()
     tot = 0.0
     with torch.inference_mode():
         for s in range(0, x.shape[0], chunk):
-            out = module(x[s:s + chunk].to(device))
+            out = forward_rows(module, x[s:s + chunk].to(device))
             tot += float(((out - y[s:s + chunk].to(device)) ** 2).sum())
     return tot / max(1, y.numel())
 
@@ -525,7 +541,7 @@ class NetworkPredictor(Predictor):
         with torch.inference_mode():
             for s in range(0, len(ws), chunk):
                 xt = to_channels_first(ws.x[s:s + chunk], self.x_scaler_)
-                out[s:s + xt.shape[0]] = self.module_(xt).numpy()
+                out[s:s + xt.shape[0]] = forward_rows(self.module_, xt).numpy()
         return out
 
     def predict(self, ws: WindowSet) -> np.ndarray:
