@@ -249,7 +249,7 @@ def _observer_model(ctx, split: str, noise_scale: float, oc: dict):
     if key not in cache:
         sp = ctx.splits[noise_scale][split]
         cache[key] = observer_model(ctx.robot, sp.train, oc, ctx.dataset.cutoff_hz(ctx.cfg),
-                                    ctx.cfg["training"].get("max_identification_samples"))
+                                    ctx.cfg["training"]["max_identification_samples"])
     return cache[key]
 
 
@@ -324,7 +324,7 @@ def reference_observer_detection(ctx, dc: dict) -> tuple[RealContacts, dict] | N
         w_max = max_window(cfg)
         oc = dc["observer"]
         model = observer_model(ds.robot(cfg), sp.train, oc, ds.cutoff_hz(cfg),
-                               cfg["training"].get("max_identification_samples"))
+                               cfg["training"]["max_identification_samples"])
         dyn = dynamics_from_identified(model)
         val = _set_data(list(sp.val), w_max, rate, lambda c: None)
         pd = _push_data_of(contacts.recordings, rate, w_max)
